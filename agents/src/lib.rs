@@ -1,0 +1,1 @@
+//! The learner agents (SGIM-PB and its relatives): see the learner issue.

@@ -1,0 +1,1 @@
+//! The fleet broker: teacher registry and dataset store (fleet issue).

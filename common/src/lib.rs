@@ -1,0 +1,46 @@
+//! The shared world of sgim: everything every process (learner agents, teachers, the broker) agrees on.
+//!
+//! Map of the crate:
+//! - [`robot`]: a robot description read from a URDF ([`robot::urdf`]) and forward kinematics of any
+//!   serial chain in it ([`robot::kinematics`]).
+//! - [`dmp`]: the action primitive of the paper, one dynamic movement primitive per joint.
+//! - [`action`]: actions as sequences of primitives of any length, normalised to [-1, 1].
+//! - [`outcome`]: the outcome spaces Omega0..Omega5, their bounds, normalisation and distance.
+//! - [`table`]: the interactive table, independent of any robot: touches, pick and place, blocking,
+//!   and the burst and maintained sounds.
+//! - [`embodiment`]: what turns one primitive into at most one touch, or a collision: the YuMi arm
+//!   ([`embodiment::yumi`]) and the planar arm of the goal-babbling literature ([`embodiment::planar`]).
+//! - [`world`]: an embodiment and a table together; executes whole actions from the reset state.
+//! - [`setup`]: setup files (configs/setups/*.toml), validated at load, that build a world.
+//! - [`config`]: loading TOML files with errors that name the file and the field.
+//!
+//! Nothing here does I/O in an inner loop: files are read once when a setup is loaded.
+
+// `!(a < b)` is how validation rejects NaN along with wrong orders: keep it.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+pub mod action;
+pub mod config;
+pub mod dmp;
+pub mod embodiment;
+pub mod error;
+pub mod outcome;
+pub mod robot;
+pub mod setup;
+pub mod table;
+pub mod world;
+
+pub use action::Action;
+pub use error::{ConfigError, WorldError};
+pub use outcome::{Outcome, Outcomes, Space};
+pub use setup::Setup;
+pub use world::{Episode, Step, World};
+
+/// The random generator used everywhere a run must be reproducible bit for bit from its seed.
+pub type Rng = rand_chacha::ChaCha8Rng;
+
+/// A generator seeded from a `u64`, the one way runs and tests make their generators.
+pub fn seeded_rng(seed: u64) -> Rng {
+    use rand::SeedableRng;
+    Rng::seed_from_u64(seed)
+}

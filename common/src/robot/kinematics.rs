@@ -1,0 +1,263 @@
+//! Forward kinematics of a serial chain: the pose of every link for a vector of joint angles.
+
+use nalgebra::{
+    Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3,
+};
+
+/// A link's pose as a rotation matrix and a position: cheaper to chain than quaternions, and the
+/// matrix's columns are the link's axes (what a Jacobian needs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Frame {
+    pub rot: Matrix3<f64>,
+    pub pos: Vector3<f64>,
+}
+
+impl Frame {
+    pub fn identity() -> Frame {
+        Frame {
+            rot: Matrix3::identity(),
+            pos: Vector3::zeros(),
+        }
+    }
+
+    pub fn from_isometry(iso: &Isometry3<f64>) -> Frame {
+        Frame {
+            rot: *iso.rotation.to_rotation_matrix().matrix(),
+            pos: iso.translation.vector,
+        }
+    }
+
+    pub fn to_isometry(&self) -> Isometry3<f64> {
+        let r = Rotation3::from_matrix_unchecked(self.rot);
+        Isometry3::from_parts(
+            Translation3::from(self.pos),
+            UnitQuaternion::from_rotation_matrix(&r),
+        )
+    }
+
+    /// This frame followed by `local` (a pose given in this frame).
+    pub fn then(&self, local: &Frame) -> Frame {
+        Frame {
+            rot: self.rot * local.rot,
+            pos: self.pos + self.rot * local.pos,
+        }
+    }
+
+    /// A point given in this frame, in the base frame.
+    pub fn point(&self, local: &Vector3<f64>) -> Vector3<f64> {
+        self.pos + self.rot * local
+    }
+}
+
+/// A joint's range and speed limit, from the URDF.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointLimits {
+    pub lower: f64,
+    pub upper: f64,
+    pub velocity: f64,
+}
+
+#[derive(Debug, Clone)]
+pub enum JointKind {
+    Fixed,
+    Revolute {
+        axis: Unit<Vector3<f64>>,
+        limits: JointLimits,
+    },
+}
+
+impl JointKind {
+    fn is_z(&self) -> bool {
+        matches!(self, JointKind::Revolute { axis, .. } if (axis.into_inner() - Vector3::z()).norm() < 1e-12)
+    }
+}
+
+/// One joint of a chain, with the link it moves.
+#[derive(Debug, Clone)]
+pub struct ChainJoint {
+    pub name: String,
+    pub child_link: String,
+    pub origin: Isometry3<f64>,
+    pub kind: JointKind,
+}
+
+/// A serial chain from a base link to a tip link. Joint values are given for its movable joints
+/// only, in chain order.
+#[derive(Debug, Clone)]
+pub struct Chain {
+    pub base: String,
+    pub tip: String,
+    joints: Vec<ChainJoint>,
+    /// Each joint's origin as a frame, and whether it turns about its own z (the fast path).
+    origins: Vec<(Frame, bool)>,
+    dof: usize,
+}
+
+impl Chain {
+    pub fn new(base: String, tip: String, joints: Vec<ChainJoint>) -> Self {
+        let dof = joints
+            .iter()
+            .filter(|j| matches!(j.kind, JointKind::Revolute { .. }))
+            .count();
+        let origins = joints
+            .iter()
+            .map(|j| (Frame::from_isometry(&j.origin), j.kind.is_z()))
+            .collect();
+        Chain {
+            base,
+            tip,
+            joints,
+            origins,
+            dof,
+        }
+    }
+
+    /// Number of movable joints.
+    pub fn dof(&self) -> usize {
+        self.dof
+    }
+
+    /// Every joint of the chain, fixed ones included.
+    pub fn joints(&self) -> &[ChainJoint] {
+        &self.joints
+    }
+
+    /// Names of the movable joints, in chain order.
+    pub fn joint_names(&self) -> Vec<&str> {
+        self.movable().map(|j| j.name.as_str()).collect()
+    }
+
+    /// Limits of the movable joints, in chain order.
+    pub fn limits(&self) -> Vec<JointLimits> {
+        self.movable()
+            .map(|j| match j.kind {
+                JointKind::Revolute { limits, .. } => limits,
+                JointKind::Fixed => unreachable!("movable() yields revolute joints only"),
+            })
+            .collect()
+    }
+
+    fn movable(&self) -> impl Iterator<Item = &ChainJoint> {
+        self.joints
+            .iter()
+            .filter(|j| matches!(j.kind, JointKind::Revolute { .. }))
+    }
+
+    /// Index in [`Chain::joints`] of the joint whose child is `link`; `None` for the base.
+    pub fn link_index(&self, link: &str) -> Option<usize> {
+        self.joints.iter().position(|j| j.child_link == link)
+    }
+
+    /// Poses in the base frame of every joint's child link, written into `frames`
+    /// (one per entry of [`Chain::joints`]). `q` holds the movable joints' angles.
+    pub fn link_poses(&self, q: &[f64], frames: &mut [Frame]) {
+        let mut sc = [(0.0, 1.0); 16];
+        if q.len() <= sc.len() {
+            for (t, a) in sc.iter_mut().zip(q) {
+                *t = a.sin_cos();
+            }
+            self.link_poses_trig(q, &sc[..q.len()], frames);
+        } else {
+            let sc: Vec<(f64, f64)> = q.iter().map(|a| a.sin_cos()).collect();
+            self.link_poses_trig(q, &sc, frames);
+        }
+    }
+
+    /// [`Chain::link_poses`] with the angles' (sin, cos) given, for callers that update them
+    /// incrementally along a trajectory (see [`advance_sin_cos`]).
+    pub fn link_poses_trig(&self, q: &[f64], sc: &[(f64, f64)], frames: &mut [Frame]) {
+        debug_assert_eq!(q.len(), self.dof);
+        debug_assert_eq!(sc.len(), self.dof);
+        debug_assert_eq!(frames.len(), self.joints.len());
+        let mut pose = Frame::identity();
+        let mut qi = 0;
+        for ((joint, (origin, about_z)), frame) in
+            self.joints.iter().zip(&self.origins).zip(frames.iter_mut())
+        {
+            pose = pose.then(origin);
+            if let JointKind::Revolute { axis, .. } = &joint.kind {
+                let angle = q[qi];
+                let (s, c) = sc[qi];
+                qi += 1;
+                if *about_z {
+                    // R Rz(q): only the first two columns change.
+                    let c0 = pose.rot.column(0).into_owned();
+                    let c1 = pose.rot.column(1).into_owned();
+                    pose.rot.set_column(0, &(c0 * c + c1 * s));
+                    pose.rot.set_column(1, &(c1 * c - c0 * s));
+                } else {
+                    pose.rot *= Rotation3::from_axis_angle(axis, angle).matrix();
+                }
+            }
+            *frame = pose;
+        }
+    }
+
+    /// A buffer for [`Chain::link_poses`].
+    pub fn frames_buf(&self) -> Vec<Frame> {
+        vec![Frame::identity(); self.joints.len()]
+    }
+
+    /// Pose of the tip link in the base frame.
+    pub fn tip_pose(&self, q: &[f64]) -> Isometry3<f64> {
+        let mut frames = self.frames_buf();
+        self.link_poses(q, &mut frames);
+        frames
+            .last()
+            .copied()
+            .unwrap_or_else(Frame::identity)
+            .to_isometry()
+    }
+
+    /// Position of the tip in the base frame.
+    pub fn tip_position(&self, q: &[f64]) -> Point3<f64> {
+        self.tip_pose(q) * Point3::origin()
+    }
+}
+
+/// (sin, cos) of `a + d` from those of `a`: exact to rounding for |d| < 0.2 by the angle-sum
+/// formulas with Taylor series of d (terms to d^9), a fresh `sin_cos` otherwise. Four times
+/// cheaper than `sin_cos` for the small steps of a DMP.
+#[inline]
+pub fn advance_sin_cos(sc: (f64, f64), a_new: f64, d: f64) -> (f64, f64) {
+    if d.abs() >= 0.2 {
+        return a_new.sin_cos();
+    }
+    let d2 = d * d;
+    // Horner forms with constant coefficients: multiplications only.
+    const S: [f64; 5] = [1.0, -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0];
+    const C: [f64; 6] = [
+        1.0,
+        -1.0 / 2.0,
+        1.0 / 24.0,
+        -1.0 / 720.0,
+        1.0 / 40320.0,
+        -1.0 / 3628800.0,
+    ];
+    let sd = d * (S[0] + d2 * (S[1] + d2 * (S[2] + d2 * (S[3] + d2 * S[4]))));
+    let cd = C[0] + d2 * (C[1] + d2 * (C[2] + d2 * (C[3] + d2 * (C[4] + d2 * C[5]))));
+    let (s, c) = sc;
+    (s * cd + c * sd, c * cd - s * sd)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn advancing_sin_cos_matches_sin_cos() {
+        let mut a: f64 = 0.3;
+        let mut sc = a.sin_cos();
+        for i in 0..10_000 {
+            let d = 0.19 * ((i as f64) * 0.37).sin();
+            a += d;
+            sc = advance_sin_cos(sc, a, d);
+        }
+        let (s, c) = a.sin_cos();
+        assert!(
+            (sc.0 - s).abs() < 1e-12 && (sc.1 - c).abs() < 1e-12,
+            "{sc:?} vs {:?}",
+            (s, c)
+        );
+    }
+}

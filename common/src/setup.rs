@@ -1,0 +1,432 @@
+//! Setup files (configs/setups/*.toml): the robot, the table and the outcome spaces of an
+//! experiment. Validated at load; every error names the file and the field.
+
+use crate::config::{self, finite, interval, positive};
+use crate::dmp::DmpParams;
+use crate::embodiment::yumi::{BoxShape, CapsuleShape, ParamMap, YumiSpec};
+use crate::embodiment::{Embodiment, PlanarArm, YumiArm};
+use crate::error::ConfigError;
+use crate::outcome::Space;
+use crate::robot::RobotModel;
+use crate::table::TableConfig;
+use crate::world::World;
+use rapier3d::parry::math::Vector;
+use rapier3d::parry::shape::Cuboid;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// The file format of a setup.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SetupFile {
+    /// A short name (recorded in every output; a transfer dataset names the setup it came from).
+    pub name: String,
+    /// The outcome spaces given to the learner, e.g. ["omega0", "omega1"].
+    pub spaces: Vec<String>,
+    pub table: TableConfig,
+    pub robot: RobotFile,
+}
+
+/// The embodiment of a setup.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+#[allow(clippy::large_enum_variant)] // read once per run
+pub enum RobotFile {
+    Yumi(YumiFile),
+    Planar(PlanarFile),
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct YumiFile {
+    /// The URDF, relative to the setup file.
+    pub urdf: PathBuf,
+    pub base_link: String,
+    /// The end effector's link (the fingertip, or the bottom of the hand).
+    pub tip_link: String,
+    /// Start pose, chain order (radians).
+    pub start: Vec<f64>,
+    /// Lowest goal angle per joint, chain order; the URDF's lower limits when absent.
+    #[serde(default)]
+    pub goal_low: Option<Vec<f64>>,
+    /// Highest goal angle per joint; the URDF's upper limits when absent.
+    #[serde(default)]
+    pub goal_high: Option<Vec<f64>>,
+    /// Forcing weights range over [-weight_max, weight_max].
+    pub weight_max: f64,
+    #[serde(default)]
+    pub dmp: DmpParams,
+    /// Capsules between consecutive link origins.
+    #[serde(default)]
+    pub capsules: Vec<CapsuleFile>,
+    /// Boxes attached to links (the hand).
+    #[serde(default)]
+    pub boxes: Vec<BoxFile>,
+    /// The robot's own body, an axis-aligned box in the base frame.
+    pub body_box: BodyBox,
+    /// Height of the floor (the robot's foot plane) in the base frame.
+    pub floor_z: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CapsuleFile {
+    /// The capsule runs from this link's origin...
+    pub link: String,
+    /// ...to this link's origin (default: the next link of the chain).
+    #[serde(default)]
+    pub to: Option<String>,
+    pub radius: f64,
+    /// Test against the robot's body too (false for the links mounted on it).
+    #[serde(default = "yes")]
+    pub body: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxFile {
+    pub link: String,
+    /// Centre in the link's frame.
+    pub center: [f64; 3],
+    pub half_extents: [f64; 3],
+    #[serde(default = "yes")]
+    pub body: bool,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BodyBox {
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanarFile {
+    pub joints: usize,
+    pub ratio: f64,
+    /// Joint angles range over [-angle_max, angle_max] (radians).
+    pub angle_max: f64,
+    /// Standard deviation of the Gaussian noise on the hand's position.
+    pub noise: f64,
+}
+
+/// A loaded, validated setup.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    pub file: PathBuf,
+    pub name: String,
+    pub config: SetupFile,
+    world: World,
+}
+
+impl Setup {
+    /// Loads and validates a setup file, building its world.
+    pub fn load(path: &Path) -> Result<Setup, ConfigError> {
+        let config: SetupFile = config::load_toml(path)?;
+        Setup::from_config(path, config)
+    }
+
+    /// Validates a parsed setup; `path` resolves relative paths and names the file in errors.
+    pub fn from_config(path: &Path, config: SetupFile) -> Result<Setup, ConfigError> {
+        let spaces = parse_spaces(path, &config.spaces)?;
+        validate_table(path, &config.table, &spaces)?;
+        let embodiment: Arc<dyn Embodiment> = match &config.robot {
+            RobotFile::Yumi(y) => Arc::new(build_yumi(path, y, &config.table)?),
+            RobotFile::Planar(p) => {
+                if p.joints == 0 {
+                    return Err(ConfigError::invalid(
+                        path,
+                        "robot.joints",
+                        "must be at least 1",
+                    ));
+                }
+                positive(path, "robot.ratio", p.ratio)?;
+                positive(path, "robot.angle_max", p.angle_max)?;
+                finite(path, "robot.noise", p.noise)?;
+                if p.noise < 0.0 {
+                    return Err(ConfigError::invalid(path, "robot.noise", "must be >= 0"));
+                }
+                Arc::new(PlanarArm::new(
+                    p.joints,
+                    p.ratio,
+                    p.angle_max,
+                    p.noise,
+                    config.table.clone(),
+                ))
+            }
+        };
+        let world = World::new(embodiment, config.table.clone(), spaces);
+        Ok(Setup {
+            file: path.to_path_buf(),
+            name: config.name.clone(),
+            config,
+            world,
+        })
+    }
+
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+}
+
+fn parse_spaces(path: &Path, names: &[String]) -> Result<Vec<Space>, ConfigError> {
+    if names.is_empty() {
+        return Err(ConfigError::invalid(
+            path,
+            "spaces",
+            "needs at least one outcome space",
+        ));
+    }
+    let mut spaces = Vec::new();
+    for (i, n) in names.iter().enumerate() {
+        let s = Space::parse(n).ok_or_else(|| {
+            ConfigError::invalid(
+                path,
+                format!("spaces[{i}]"),
+                format!("unknown outcome space `{n}` (omega0..omega5)"),
+            )
+        })?;
+        if spaces.contains(&s) {
+            return Err(ConfigError::invalid(
+                path,
+                format!("spaces[{i}]"),
+                format!("`{n}` is listed twice"),
+            ));
+        }
+        spaces.push(s);
+    }
+    spaces.sort();
+    Ok(spaces)
+}
+
+fn validate_table(path: &Path, t: &TableConfig, spaces: &[Space]) -> Result<(), ConfigError> {
+    finite(path, "table.z", t.z)?;
+    interval(path, "table.x", t.x)?;
+    interval(path, "table.y", t.y)?;
+    positive(path, "table.thickness", t.thickness)?;
+    positive(path, "table.object_radius", t.object_radius)?;
+    match t.objects.len() {
+        0 => {
+            if let Some(s) = spaces.iter().find(|s| **s != Space::Omega0) {
+                return Err(ConfigError::invalid(
+                    path,
+                    "table.objects",
+                    format!("space {s} needs the two objects"),
+                ));
+            }
+        }
+        2 => {
+            for (i, o) in t.objects.iter().enumerate() {
+                finite(path, &format!("table.objects[{i}]"), o[0])?;
+                finite(path, &format!("table.objects[{i}]"), o[1])?;
+                if !t.contains(*o) {
+                    return Err(ConfigError::invalid(
+                        path,
+                        format!("table.objects[{i}]"),
+                        "is not on the table",
+                    ));
+                }
+            }
+            let d = (t.objects[0][0] - t.objects[1][0]).hypot(t.objects[0][1] - t.objects[1][1]);
+            if d < 2.0 * t.object_radius {
+                return Err(ConfigError::invalid(
+                    path,
+                    "table.objects",
+                    "the two disks overlap",
+                ));
+            }
+        }
+        n => {
+            return Err(ConfigError::invalid(
+                path,
+                "table.objects",
+                format!("{n} objects: the table has none or two (blue, green)"),
+            ))
+        }
+    }
+    if t.maintained_sound != spaces.contains(&Space::Omega5) {
+        return Err(ConfigError::invalid(
+            path,
+            "table.maintained_sound",
+            "must be true exactly when omega5 is among the spaces",
+        ));
+    }
+    Ok(())
+}
+
+fn check_len(path: &Path, field: &str, v: &[f64], n: usize) -> Result<(), ConfigError> {
+    if v.len() != n {
+        return Err(ConfigError::invalid(
+            path,
+            field,
+            format!("has {} values, the chain has {n} joints", v.len()),
+        ));
+    }
+    for (i, x) in v.iter().enumerate() {
+        finite(path, &format!("{field}[{i}]"), *x)?;
+    }
+    Ok(())
+}
+
+fn build_yumi(path: &Path, y: &YumiFile, table: &TableConfig) -> Result<YumiArm, ConfigError> {
+    let urdf = config::relative_to(path, &y.urdf);
+    let model = RobotModel::load(&urdf)?;
+    let chain = model
+        .chain(&y.base_link, &y.tip_link)
+        .map_err(|e| match e {
+            ConfigError::Urdf { file, message } => ConfigError::Urdf {
+                file,
+                message: format!(
+                    "{message} (from {} field `robot.base_link`/`robot.tip_link`)",
+                    path.display()
+                ),
+            },
+            other => other,
+        })?;
+    let dof = chain.dof();
+    let limits = chain.limits();
+    check_len(path, "robot.start", &y.start, dof)?;
+    for (j, (q, l)) in y.start.iter().zip(&limits).enumerate() {
+        if *q < l.lower || *q > l.upper {
+            return Err(ConfigError::invalid(
+                path,
+                format!("robot.start[{j}]"),
+                format!("{q} is outside the URDF limits [{}, {}]", l.lower, l.upper),
+            ));
+        }
+    }
+    let goal_low = y
+        .goal_low
+        .clone()
+        .unwrap_or_else(|| limits.iter().map(|l| l.lower).collect());
+    let goal_high = y
+        .goal_high
+        .clone()
+        .unwrap_or_else(|| limits.iter().map(|l| l.upper).collect());
+    check_len(path, "robot.goal_low", &goal_low, dof)?;
+    check_len(path, "robot.goal_high", &goal_high, dof)?;
+    for j in 0..dof {
+        let (lo, hi, l) = (goal_low[j], goal_high[j], limits[j]);
+        if !(lo < hi) || lo < l.lower - 1e-9 || hi > l.upper + 1e-9 {
+            return Err(ConfigError::invalid(
+                path,
+                format!("robot.goal_low[{j}]/goal_high[{j}]"),
+                format!(
+                    "[{lo}, {hi}] must be an interval within the URDF limits [{}, {}]",
+                    l.lower, l.upper
+                ),
+            ));
+        }
+    }
+    finite(path, "robot.weight_max", y.weight_max)?;
+    if y.weight_max < 0.0 {
+        return Err(ConfigError::invalid(
+            path,
+            "robot.weight_max",
+            "must be >= 0",
+        ));
+    }
+    positive(path, "robot.dmp.tau", y.dmp.tau)?;
+    positive(path, "robot.dmp.dt", y.dmp.dt)?;
+    positive(path, "robot.dmp.k", y.dmp.k)?;
+    positive(path, "robot.dmp.alpha", y.dmp.alpha)?;
+    if let Some(d) = y.dmp.d {
+        positive(path, "robot.dmp.d", d)?;
+    }
+    let frame = |field: &str, link: &str| -> Result<usize, ConfigError> {
+        chain.link_index(link).ok_or_else(|| {
+            ConfigError::invalid(
+                path,
+                field,
+                format!(
+                    "link `{link}` is not on the chain {} -> {}",
+                    y.base_link, y.tip_link
+                ),
+            )
+        })
+    };
+    let mut capsules = Vec::new();
+    for (i, c) in y.capsules.iter().enumerate() {
+        let field = format!("robot.capsules[{i}]");
+        let from = frame(&format!("{field}.link"), &c.link)?;
+        let to = match &c.to {
+            Some(l) => frame(&format!("{field}.to"), l)?,
+            None if from + 1 < chain.joints().len() => from + 1,
+            None => {
+                return Err(ConfigError::invalid(
+                    path,
+                    format!("{field}.to"),
+                    "the tip link has no next link: name `to`",
+                ))
+            }
+        };
+        positive(path, &format!("{field}.radius"), c.radius)?;
+        capsules.push(CapsuleShape {
+            name: c.link.clone(),
+            from,
+            to,
+            radius: c.radius as f32,
+            against_body: c.body,
+        });
+    }
+    let mut boxes = Vec::new();
+    for (i, b) in y.boxes.iter().enumerate() {
+        let field = format!("robot.boxes[{i}]");
+        let f = frame(&format!("{field}.link"), &b.link)?;
+        for k in 0..3 {
+            finite(path, &format!("{field}.center"), b.center[k])?;
+            positive(path, &format!("{field}.half_extents"), b.half_extents[k])?;
+        }
+        boxes.push(BoxShape {
+            name: format!("{} box", b.link),
+            frame: f,
+            offset: nalgebra::Vector3::from(b.center),
+            cuboid: Cuboid::new(Vector::new(
+                b.half_extents[0] as f32,
+                b.half_extents[1] as f32,
+                b.half_extents[2] as f32,
+            )),
+            against_body: b.body,
+        });
+    }
+    for k in 0..3 {
+        interval(
+            path,
+            "robot.body_box",
+            [y.body_box.min[k], y.body_box.max[k]],
+        )?;
+    }
+    finite(path, "robot.floor_z", y.floor_z)?;
+    let arm = YumiArm::new(YumiSpec {
+        chain,
+        start: y.start.clone(),
+        params: ParamMap {
+            goal_low,
+            goal_high,
+            weight_max: y.weight_max,
+        },
+        dmp: y.dmp,
+        capsules,
+        boxes,
+        body: (y.body_box.min, y.body_box.max),
+        floor_z: y.floor_z,
+        table: table.clone(),
+    });
+    if let Some(c) = arm.collision_at(&y.start) {
+        return Err(ConfigError::invalid(
+            path,
+            "robot.start",
+            format!(
+                "the start pose collides: {} enters the {}",
+                c.shape, c.obstacle
+            ),
+        ));
+    }
+    Ok(arm)
+}

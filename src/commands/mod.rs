@@ -1,0 +1,11 @@
+//! One module per subcommand.
+
+pub mod explore;
+pub mod fk;
+pub mod world;
+
+/// Prints a value as one line of JSON on stdout.
+pub fn print_json(v: &serde_json::Value) -> anyhow::Result<()> {
+    println!("{}", serde_json::to_string(v)?);
+    Ok(())
+}

@@ -1,0 +1,44 @@
+//! `sgim`: the one command of the project. A thin adapter: parses arguments, calls the libraries,
+//! prints JSON or writes files, and reports errors with their context.
+
+mod commands;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "sgim",
+    version,
+    about = "SGIM-PB learners on a simulated YuMi and an interactive table"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Forward kinematics: the tool tip's position for joint angles (chain order).
+    Fk(commands::fk::Args),
+    /// Executes one action from the reset state and prints every step.
+    World(commands::world::Args),
+    /// Executes random actions and prints how often they touch, collide or end in the air.
+    Explore(commands::explore::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Fk(a) => commands::fk::run(a),
+        Command::World(a) => commands::world::run(a),
+        Command::Explore(a) => commands::explore::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! The teachers of the paper: see the learner issue.
