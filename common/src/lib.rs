@@ -11,6 +11,7 @@
 //! - [`embodiment`]: what turns one primitive into at most one touch, or a collision: the YuMi arm
 //!   ([`embodiment::yumi`]) and the planar arm of the goal-babbling literature ([`embodiment::planar`]).
 //! - [`world`]: an embodiment and a table together; executes whole actions from the reset state.
+//! - [`teacher`]: what a teacher is to a learner: the [`teacher::Teacher`] trait and demonstrations.
 //! - [`setup`]: setup files (configs/setups/*.toml), validated at load, that build a world.
 //! - [`config`]: loading TOML files with errors that name the file and the field.
 //!
@@ -28,6 +29,7 @@ pub mod outcome;
 pub mod robot;
 pub mod setup;
 pub mod table;
+pub mod teacher;
 pub mod world;
 
 pub use action::Action;

@@ -9,6 +9,7 @@ use crate::error::ConfigError;
 use crate::outcome::Space;
 use crate::robot::RobotModel;
 use crate::table::TableConfig;
+use crate::teacher::TeacherKind;
 use crate::world::World;
 use rapier3d::parry::math::Vector;
 use rapier3d::parry::shape::Cuboid;
@@ -26,6 +27,44 @@ pub struct SetupFile {
     pub spaces: Vec<String>,
     pub table: TableConfig,
     pub robot: RobotFile,
+    /// The teachers available in this setup (paper, section 4.3).
+    #[serde(default)]
+    pub teachers: Vec<TeacherSpec>,
+    /// The evaluation's goals.
+    pub testbench: TestbenchSpec,
+}
+
+/// One teacher of a setup.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeacherSpec {
+    pub name: String,
+    pub kind: TeacherKind,
+    /// The outcome spaces it teaches.
+    pub domains: Vec<String>,
+    /// Size of its repertoire: required for action teachers; for a procedural teacher, a limited
+    /// repertoire (physical setup) instead of its construction rule.
+    #[serde(default)]
+    pub demos: Option<usize>,
+    /// Primitives per demonstrated action (action teachers; default: 1 for omega0, 2 for omega1
+    /// and omega2, 4 for omega3 and omega4).
+    #[serde(default)]
+    pub primitives: Option<usize>,
+    /// Seed of the teacher's own construction of its repertoire.
+    #[serde(default)]
+    pub seed: u64,
+    /// For a limited procedural repertoire: the action teacher whose demos' subgoals it reuses.
+    #[serde(default)]
+    pub from: Option<String>,
+}
+
+/// The testbench: goals spread uniformly over the reachable part of each space.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TestbenchSpec {
+    /// Number of goals in all, split evenly over the setup's spaces.
+    pub goals: usize,
+    pub seed: u64,
 }
 
 /// The embodiment of a setup.
@@ -136,6 +175,14 @@ impl Setup {
     pub fn from_config(path: &Path, config: SetupFile) -> Result<Setup, ConfigError> {
         let spaces = parse_spaces(path, &config.spaces)?;
         validate_table(path, &config.table, &spaces)?;
+        validate_teachers(path, &config.teachers, &spaces)?;
+        if config.testbench.goals < spaces.len() {
+            return Err(ConfigError::invalid(
+                path,
+                "testbench.goals",
+                "needs at least one goal per space",
+            ));
+        }
         let embodiment: Arc<dyn Embodiment> = match &config.robot {
             RobotFile::Yumi(y) => Arc::new(build_yumi(path, y, &config.table)?),
             RobotFile::Planar(p) => {
@@ -203,6 +250,93 @@ fn parse_spaces(path: &Path, names: &[String]) -> Result<Vec<Space>, ConfigError
     }
     spaces.sort();
     Ok(spaces)
+}
+
+fn validate_teachers(
+    path: &Path,
+    teachers: &[TeacherSpec],
+    spaces: &[Space],
+) -> Result<(), ConfigError> {
+    for (i, t) in teachers.iter().enumerate() {
+        let field = |f: &str| format!("teachers[{i}].{f}");
+        if teachers[..i].iter().any(|u| u.name == t.name) {
+            return Err(ConfigError::invalid(
+                path,
+                field("name"),
+                format!("`{}` is used twice", t.name),
+            ));
+        }
+        if t.domains.is_empty() {
+            return Err(ConfigError::invalid(
+                path,
+                field("domains"),
+                "a teacher needs at least one domain",
+            ));
+        }
+        for (k, d) in t.domains.iter().enumerate() {
+            let s = Space::parse(d).ok_or_else(|| {
+                ConfigError::invalid(
+                    path,
+                    format!("teachers[{i}].domains[{k}]"),
+                    format!("unknown outcome space `{d}`"),
+                )
+            })?;
+            if !spaces.contains(&s) {
+                return Err(ConfigError::invalid(
+                    path,
+                    format!("teachers[{i}].domains[{k}]"),
+                    format!("{s} is not among this setup's spaces"),
+                ));
+            }
+        }
+        match (t.kind, t.demos) {
+            (TeacherKind::Action, None) => {
+                return Err(ConfigError::invalid(
+                    path,
+                    field("demos"),
+                    "an action teacher needs a repertoire size",
+                ))
+            }
+            (_, Some(0)) => {
+                return Err(ConfigError::invalid(
+                    path,
+                    field("demos"),
+                    "must be at least 1",
+                ))
+            }
+            _ => {}
+        }
+        if t.primitives == Some(0) {
+            return Err(ConfigError::invalid(
+                path,
+                field("primitives"),
+                "must be at least 1",
+            ));
+        }
+        if let Some(from) = &t.from {
+            if !teachers
+                .iter()
+                .any(|u| &u.name == from && u.kind == TeacherKind::Action)
+            {
+                return Err(ConfigError::invalid(
+                    path,
+                    field("from"),
+                    format!("no action teacher named `{from}`"),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+impl TeacherSpec {
+    /// The domains, parsed (validated at load).
+    pub fn spaces(&self) -> Vec<Space> {
+        self.domains
+            .iter()
+            .filter_map(|d| Space::parse(d))
+            .collect()
+    }
 }
 
 fn validate_table(path: &Path, t: &TableConfig, spaces: &[Space]) -> Result<(), ConfigError> {
