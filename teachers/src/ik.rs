@@ -353,14 +353,23 @@ pub const REACH_TOLERANCE: f64 = 0.003;
 /// would count as inside the table for the collision test, by rounding.
 const REACH_LIFT: f64 = 0.002;
 
+/// The most points a table grid may have (a 1 mm grid of a 1 m x 1 m table).
+pub const MAX_GRID_POINTS: usize = 1_000_000;
+
 /// The grid of table points with spacing `step` (from the low corner, both edges included when
 /// the spacing divides the table), in rows of constant x.
+/// Empty for a step that is not a positive number, or so small that the grid would exceed
+/// [`MAX_GRID_POINTS`].
 pub fn table_grid(table: &common::table::TableConfig, step: f64) -> Vec<Vec<[f64; 2]>> {
     if !(step > 0.0) || !step.is_finite() {
         return Vec::new();
     }
-    let count = |lo: f64, hi: f64| ((hi - lo) / step + 1e-9).floor().max(0.0) as usize + 1;
+    let count = |lo: f64, hi: f64| ((hi - lo) / step + 1e-9).floor().max(0.0) + 1.0;
     let (nx, ny) = (count(table.x[0], table.x[1]), count(table.y[0], table.y[1]));
+    if !(nx * ny <= MAX_GRID_POINTS as f64) {
+        return Vec::new();
+    }
+    let (nx, ny) = (nx as usize, ny as usize);
     (0..nx)
         .map(|i| {
             let x = table.x[0] + i as f64 * step;

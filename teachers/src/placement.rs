@@ -90,9 +90,9 @@ impl Placements {
         &self.reach
     }
 
-    /// The initial place of object `i` (0 blue, 1 green).
-    pub fn start(&self, i: usize) -> [f64; 2] {
-        self.table.objects[i]
+    /// The initial place of object `i` (0 blue, 1 green), if the table has it.
+    pub fn start(&self, i: usize) -> Option<[f64; 2]> {
+        self.table.objects.get(i).copied()
     }
 
     /// Distance two placed disks keep: 2R plus the margin.
@@ -108,8 +108,12 @@ impl Placements {
 
     /// Whether blue at `b` then green at `g` can both be placed, in that order: blue away from
     /// the green object's start, green away from blue.
+    /// False on a table without the two objects.
     pub fn pair_feasible(&self, b: [f64; 2], g: [f64; 2]) -> bool {
-        self.point_feasible(b, &[self.start(1)]) && self.point_feasible(g, &[b])
+        let Some(green) = self.start(1) else {
+            return false;
+        };
+        self.point_feasible(b, &[green]) && self.point_feasible(g, &[b])
     }
 
     /// `p` if an object can be placed there, else the nearest point where it can (among the
@@ -210,9 +214,10 @@ impl Placements {
                 .min(p[1] - t.y[0])
                 .min(t.y[1] - p[1])
         };
-        edge(blue)
-            .min(edge(green))
-            .min(dist(blue, self.start(1)) - self.clearance())
+        let from_green = self
+            .start(1)
+            .map_or(f64::INFINITY, |g| dist(blue, g) - self.clearance());
+        edge(blue).min(edge(green)).min(from_green)
     }
 
     /// The feasible pair whose sound is nearest to `goal`: the pool's nearest, then a compass

@@ -371,13 +371,19 @@ impl<'a> TouchPlanner<'a> {
     }
 
     /// A primitive from `state` that touches the table as near `target` as the search gets, or
-    /// `None` when nothing it tried touched the table.
+    /// `None` when nothing it tried touched the table (or for a state of the wrong size, or a
+    /// target that is not finite).
     pub fn plan(
         &mut self,
         state: &[f64],
         target: [f64; 2],
         rng: &mut Rng,
     ) -> Option<TouchPrimitive> {
+        if state.len() != self.arm.chain().dof()
+            || !state.iter().chain(&target).all(|v| v.is_finite())
+        {
+            return None;
+        }
         let o = self.options;
         let mut evaluations = 0;
         let mut best: Option<Candidate> = None;

@@ -175,23 +175,27 @@ impl ProceduralTeacher {
             return Err(self.unavailable("it has no construction rule"));
         };
         let infeasible = || self.unavailable("no feasible place on the table");
+        let start = |i: usize| {
+            p.start(i)
+                .ok_or_else(|| self.unavailable("the table has no objects"))
+        };
         let (procedure, outcome) = match space {
             Space::Omega1 | Space::Omega2 => {
                 let i = if space == Space::Omega1 { 0 } else { 1 };
                 let g = p
-                    .project([goal[0], goal[1]], &[p.start(1 - i)])
+                    .project([goal[0], goal[1]], &[start(1 - i)?])
                     .ok_or_else(infeasible)?;
                 (
                     Procedure {
                         spaces: [Space::Omega0, Space::Omega0],
-                        subgoals: [p.start(i).to_vec(), g.to_vec()],
+                        subgoals: [start(i)?.to_vec(), g.to_vec()],
                     },
                     g.to_vec(),
                 )
             }
             Space::Omega3 => {
                 let b = p
-                    .project([goal[0], goal[1]], &[p.start(1)])
+                    .project([goal[0], goal[1]], &[start(1)?])
                     .ok_or_else(infeasible)?;
                 let g = p.project([goal[2], goal[3]], &[b]).ok_or_else(infeasible)?;
                 (
