@@ -25,6 +25,12 @@ enum Command {
     World(commands::world::Args),
     /// Executes random actions and prints how often they touch, collide or end in the air.
     Explore(commands::explore::Args),
+    /// Writes every teacher's repertoire of a setup as JSON.
+    Teachers(commands::teachers::Args),
+    /// One learning run: a learner of one algorithm in one setup.
+    Run(commands::run::Args),
+    /// An experiment: algorithms x runs in parallel, ending with a table of final errors.
+    Experiment(commands::experiment::Args),
 }
 
 fn main() -> ExitCode {
@@ -33,6 +39,9 @@ fn main() -> ExitCode {
         Command::Fk(a) => commands::fk::run(a),
         Command::World(a) => commands::world::run(a),
         Command::Explore(a) => commands::explore::run(a),
+        Command::Teachers(a) => commands::teachers::run(a),
+        Command::Run(a) => commands::run::run(a),
+        Command::Experiment(a) => commands::experiment::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

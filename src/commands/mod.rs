@@ -1,7 +1,11 @@
 //! One module per subcommand.
 
+pub mod experiment;
 pub mod explore;
 pub mod fk;
+pub mod progress;
+pub mod run;
+pub mod teachers;
 pub mod world;
 
 /// Prints a value as one line of JSON on stdout.

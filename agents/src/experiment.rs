@@ -1,0 +1,426 @@
+//! Experiments (configs/experiments/*.toml): algorithms x runs of one setup, run in parallel on the
+//! available cores, each run single-threaded and seeded (run r of every algorithm has seed
+//! `seed + r`), optionally with a transfer source run whose procedures feed SGIM-TL.
+
+use crate::algorithm::AlgorithmConfig;
+use crate::evaluation::Errors;
+use crate::learner::{LearnerError, TransferRecord};
+use crate::run::{self, RunContext, RunOutput, RunSpec};
+use crate::testbench::{Testbench, TestbenchError};
+use common::{config, ConfigError, Setup, Space};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use thiserror::Error;
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentFile {
+    /// The setup, relative to the experiment file.
+    pub setup: PathBuf,
+    pub algorithms: Vec<String>,
+    pub runs: usize,
+    pub iterations: usize,
+    pub evaluate_every: usize,
+    pub seed: u64,
+    /// Goals per space evaluated in execution mode.
+    #[serde(default = "default_sample")]
+    pub execution_sample: usize,
+    /// Parallel runs; 0: one per available core.
+    #[serde(default)]
+    pub threads: usize,
+    /// Where SGIM-TL's transferred dataset comes from.
+    #[serde(default)]
+    pub transfer: Option<TransferSource>,
+}
+
+fn default_sample() -> usize {
+    50
+}
+
+/// A transfer source: a dataset file, or a run made first to produce one.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransferSource {
+    /// An existing dataset (MCAP, from `sgim run --export-procedures`), relative to the file.
+    #[serde(default)]
+    pub file: Option<PathBuf>,
+    /// Or a source run: its setup (relative), algorithm, iterations and seed.
+    #[serde(default)]
+    pub setup: Option<PathBuf>,
+    #[serde(default)]
+    pub algorithm: Option<String>,
+    #[serde(default)]
+    pub iterations: Option<usize>,
+    #[serde(default)]
+    pub seed: Option<u64>,
+}
+
+#[derive(Debug, Error)]
+pub enum ExperimentError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Teachers(#[from] teachers::TeacherError),
+    #[error(transparent)]
+    Testbench(#[from] TestbenchError),
+    #[error(transparent)]
+    Transfer(#[from] crate::transfer::TransferError),
+    #[error("{algorithm} run {run}: {source}")]
+    Run {
+        algorithm: String,
+        run: usize,
+        #[source]
+        source: LearnerError,
+    },
+    #[error("{dir}: cannot write the results: {source}")]
+    Write {
+        dir: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Reports the progress of an experiment's runs (progress bars, logs...).
+pub trait Progress: Sync {
+    fn start(&self, job: usize, label: &str, total: usize);
+    fn update(&self, job: usize, done: usize);
+    fn finish(&self, job: usize);
+}
+
+/// A validated experiment.
+pub struct Experiment {
+    pub file: PathBuf,
+    pub config: ExperimentFile,
+    pub setup: Setup,
+    pub algorithms: Vec<AlgorithmConfig>,
+    source: Option<Source>,
+}
+
+#[allow(clippy::large_enum_variant)] // one per experiment
+enum Source {
+    File(PathBuf),
+    Run { setup: Box<Setup>, spec: RunSpec },
+}
+
+/// Mean and standard deviation over runs.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Stat {
+    pub mean: f64,
+    pub std: f64,
+}
+
+fn stat(v: &[f64]) -> Stat {
+    let n = v.len().max(1) as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 {
+        v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    Stat {
+        mean,
+        std: var.sqrt(),
+    }
+}
+
+/// Final errors per algorithm, per space ("all" first).
+pub type FinalTable = Vec<(String, Vec<(String, Stat)>)>;
+
+impl Experiment {
+    pub fn load(path: &Path) -> Result<Experiment, ExperimentError> {
+        let config: ExperimentFile = config::load_toml(path)?;
+        let bad = |field: &str, m: String| ConfigError::invalid(path, field, m);
+        for (f, v) in [
+            ("runs", config.runs),
+            ("iterations", config.iterations),
+            ("evaluate_every", config.evaluate_every),
+        ] {
+            if v == 0 {
+                return Err(bad(f, "must be at least 1".into()).into());
+            }
+        }
+        if config.algorithms.is_empty() {
+            return Err(bad("algorithms", "lists no algorithm".into()).into());
+        }
+        let setup = Setup::load(&config::relative_to(path, &config.setup))?;
+        let mut algorithms = Vec::new();
+        for (i, name) in config.algorithms.iter().enumerate() {
+            let a = AlgorithmConfig::resolve(name)
+                .map_err(|e| bad(&format!("algorithms[{i}]"), e.to_string()))?;
+            if algorithms
+                .iter()
+                .any(|b: &AlgorithmConfig| b.name == a.name)
+            {
+                return Err(bad(
+                    &format!("algorithms[{i}]"),
+                    format!("{} is listed twice", a.name),
+                )
+                .into());
+            }
+            algorithms.push(a);
+        }
+        let wants_transfer = algorithms.iter().any(|a| a.transfer);
+        let source =
+            match (&config.transfer, wants_transfer) {
+                (None, true) => {
+                    return Err(bad(
+                        "transfer",
+                        "an algorithm needs a transferred dataset but [transfer] is missing".into(),
+                    )
+                    .into())
+                }
+                (Some(_), false) => {
+                    return Err(bad(
+                        "transfer",
+                        "given, but no algorithm uses a transferred dataset".into(),
+                    )
+                    .into())
+                }
+                (None, false) => None,
+                (Some(t), true) => Some(match (&t.file, &t.setup) {
+                    (Some(f), None) => Source::File(config::relative_to(path, f)),
+                    (None, Some(s)) => {
+                        let src_setup = Setup::load(&config::relative_to(path, s))?;
+                        let name = t.algorithm.clone().ok_or_else(|| {
+                            bad(
+                                "transfer.algorithm",
+                                "a source run needs its algorithm".into(),
+                            )
+                        })?;
+                        let algorithm = AlgorithmConfig::resolve(&name)
+                            .map_err(|e| bad("transfer.algorithm", e.to_string()))?;
+                        if algorithm.transfer {
+                            return Err(bad(
+                                "transfer.algorithm",
+                                "a source run cannot itself need a transfer".into(),
+                            )
+                            .into());
+                        }
+                        let iterations = t.iterations.ok_or_else(|| {
+                            bad(
+                                "transfer.iterations",
+                                "a source run needs its iterations".into(),
+                            )
+                        })?;
+                        Source::Run {
+                            setup: Box::new(src_setup),
+                            spec: RunSpec {
+                                algorithm,
+                                run: 0,
+                                iterations,
+                                seed: t.seed.unwrap_or(config.seed),
+                                evaluate_every: config.evaluate_every.max(iterations / 10).max(1),
+                                execution_sample: 0,
+                            },
+                        }
+                    }
+                    _ => return Err(bad(
+                        "transfer",
+                        "give either `file` or a source run (`setup`, `algorithm`, `iterations`)"
+                            .into(),
+                    )
+                    .into()),
+                }),
+            };
+        Ok(Experiment {
+            file: path.to_path_buf(),
+            config,
+            setup,
+            algorithms,
+            source,
+        })
+    }
+
+    /// Runs everything and writes `out`: the concatenated CSV files, each run's folder under
+    /// runs/, and summary.json with the table of final errors.
+    pub fn run(
+        &self,
+        out: &Path,
+        progress: &dyn Progress,
+    ) -> Result<(Vec<RunOutput>, FinalTable), ExperimentError> {
+        let write_err = |source| ExperimentError::Write {
+            dir: out.to_path_buf(),
+            source,
+        };
+        std::fs::create_dir_all(out).map_err(write_err)?;
+        let teachers = teachers::build_teachers(&self.setup)?;
+        let testbench = Arc::new(Testbench::build(&self.setup, &teachers)?);
+        let ctx = RunContext {
+            setup: self.setup.clone(),
+            teachers,
+            testbench,
+        };
+        let c = &self.config;
+        let mut jobs: Vec<RunSpec> = Vec::new();
+        for a in &self.algorithms {
+            for r in 0..c.runs {
+                jobs.push(RunSpec {
+                    algorithm: a.clone(),
+                    run: r,
+                    iterations: c.iterations,
+                    seed: c.seed + r as u64,
+                    evaluate_every: c.evaluate_every,
+                    execution_sample: c.execution_sample,
+                });
+            }
+        }
+        let transfer: Option<Vec<TransferRecord>> = match &self.source {
+            None => None,
+            Some(Source::File(f)) => Some(crate::transfer::read(
+                f,
+                &self.setup.name,
+                self.setup.world(),
+            )?),
+            Some(Source::Run { setup, spec }) => {
+                let src_teachers = teachers::build_teachers(setup)?;
+                let src_ctx = RunContext {
+                    testbench: Arc::new(Testbench::build(setup, &src_teachers)?),
+                    setup: (**setup).clone(),
+                    teachers: src_teachers,
+                };
+                let job = jobs.len();
+                progress.start(
+                    job,
+                    &format!("source {} ({})", spec.algorithm.name, setup.name),
+                    spec.iterations,
+                );
+                let o = run::run(&src_ctx, spec, None, &mut |d| progress.update(job, d)).map_err(
+                    |source| ExperimentError::Run {
+                        algorithm: spec.algorithm.name.clone(),
+                        run: 0,
+                        source,
+                    },
+                )?;
+                progress.finish(job);
+                let dir = out.join("transfer-source");
+                run::write_outputs(&dir, std::slice::from_ref(&o)).map_err(write_err)?;
+                let file = dir.join("procedures.mcap");
+                crate::transfer::write(&file, &setup.name, setup.world(), &o.procedures)?;
+                Some(crate::transfer::read(
+                    &file,
+                    &self.setup.name,
+                    self.setup.world(),
+                )?)
+            }
+        };
+        let threads = if c.threads == 0 {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        } else {
+            c.threads
+        };
+        let next = AtomicUsize::new(0);
+        let results: Mutex<Vec<Option<Result<RunOutput, ExperimentError>>>> =
+            Mutex::new((0..jobs.len()).map(|_| None).collect());
+        std::thread::scope(|scope| {
+            for _ in 0..threads.min(jobs.len()) {
+                scope.spawn(|| loop {
+                    let j = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(spec) = jobs.get(j) else { break };
+                    progress.start(
+                        j,
+                        &format!("{} run {}", spec.algorithm.name, spec.run),
+                        spec.iterations,
+                    );
+                    let tr = if spec.algorithm.transfer {
+                        transfer.as_deref()
+                    } else {
+                        None
+                    };
+                    let r = run::run(&ctx, spec, tr, &mut |d| progress.update(j, d)).map_err(
+                        |source| ExperimentError::Run {
+                            algorithm: spec.algorithm.name.clone(),
+                            run: spec.run,
+                            source,
+                        },
+                    );
+                    progress.finish(j);
+                    let failed = r.is_err();
+                    results.lock().unwrap_or_else(|e| e.into_inner())[j] = Some(r);
+                    if failed {
+                        // Stop handing out work: the experiment fails as a whole.
+                        next.store(jobs.len(), Ordering::SeqCst);
+                    }
+                });
+            }
+        });
+        let mut outputs = Vec::new();
+        for r in results
+            .into_inner()
+            .unwrap_or_else(|e| e.into_inner())
+            .into_iter()
+            .flatten()
+        {
+            outputs.push(r?);
+        }
+        for o in &outputs {
+            let dir = out.join("runs").join(format!("{}-{}", o.algorithm, o.run));
+            run::write_outputs(&dir, std::slice::from_ref(o)).map_err(write_err)?;
+            let text = serde_json::to_string_pretty(&run::summary(o)).unwrap_or_default();
+            std::fs::write(dir.join("summary.json"), text).map_err(write_err)?;
+        }
+        run::write_outputs(out, &outputs).map_err(write_err)?;
+        let table = final_table(&outputs);
+        let summary = json!({
+            "experiment": self.file,
+            "setup": self.setup.name,
+            "runs": c.runs,
+            "iterations": c.iterations,
+            "final_error": table_json(&table),
+            "wall_seconds": outputs.iter().map(|o| (format!("{}-{}", o.algorithm, o.run), json!(o.wall_seconds))).collect::<serde_json::Map<_, _>>(),
+        });
+        std::fs::write(
+            out.join("summary.json"),
+            serde_json::to_string_pretty(&summary).unwrap_or_default(),
+        )
+        .map_err(write_err)?;
+        Ok((outputs, table))
+    }
+}
+
+fn table_json(table: &FinalTable) -> serde_json::Value {
+    let rows = table.iter().map(|(a, v)| {
+        let cells = v
+            .iter()
+            .map(|(s, st)| (s.clone(), json!({"mean": st.mean, "std": st.std})));
+        (a.clone(), serde_json::Value::Object(cells.collect()))
+    });
+    serde_json::Value::Object(rows.collect())
+}
+
+/// Mean and standard deviation of the final coverage errors per algorithm and space.
+pub fn final_table(outputs: &[RunOutput]) -> FinalTable {
+    let mut by: BTreeMap<String, Vec<&Errors>> = BTreeMap::new();
+    let mut order: Vec<String> = Vec::new();
+    for o in outputs {
+        if let Some((_, e)) = o.evaluations.last() {
+            if !by.contains_key(&o.algorithm) {
+                order.push(o.algorithm.clone());
+            }
+            by.entry(o.algorithm.clone()).or_default().push(e);
+        }
+    }
+    order
+        .into_iter()
+        .map(|a| {
+            let errs = &by[&a];
+            let mut row = vec![(
+                "all".to_string(),
+                stat(&errs.iter().map(|e| e.all).collect::<Vec<_>>()),
+            )];
+            for s in Space::ALL {
+                let v: Vec<f64> = errs
+                    .iter()
+                    .filter_map(|e| e.per_space.iter().find(|p| p.0 == s).map(|p| p.1))
+                    .collect();
+                if !v.is_empty() {
+                    row.push((s.name().to_string(), stat(&v)));
+                }
+            }
+            (a, row)
+        })
+        .collect()
+}

@@ -1,0 +1,223 @@
+//! Nearest-neighbour search over normalised outcomes, with kiddo.
+//!
+//! kiddo's immutable tree accepts repeated points (the same touch, objects left in place: normal in
+//! SGIM-PB), which its mutable tree refuses past 32 on one split value. To stay incremental
+//! without rebuilding everything, the index is a logarithmic set of immutable trees (Bentley and
+//! Saxe): the newest points sit in a small scanned buffer; a full buffer becomes a tree, merged
+//! with the trees not larger than it, like a binary counter. Each point is rebuilt O(log n) times
+//! and a query visits O(log n) trees.
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use std::num::NonZero;
+
+/// Points scanned linearly before they become a tree.
+const BUFFER: usize = 256;
+
+/// One neighbour: squared normalised distance, the caller's item id and the point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Neighbour {
+    pub dist2: f64,
+    pub item: u32,
+    pub point: [f64; 4],
+}
+
+enum Tree {
+    D2(ImmutableKdTree<f64, 2>),
+    D3(ImmutableKdTree<f64, 3>),
+    D4(ImmutableKdTree<f64, 4>),
+}
+
+/// A tree over points[start..start + len].
+struct Level {
+    tree: Tree,
+    start: usize,
+    len: usize,
+}
+
+/// An index of points of one outcome space (2 to 4 dimensions).
+pub struct OutcomeIndex {
+    dims: usize,
+    points: Vec<[f64; 4]>,
+    items: Vec<u32>,
+    levels: Vec<Level>,
+    /// Points [0, covered) are in trees, the rest in the scanned buffer.
+    covered: usize,
+}
+
+impl std::fmt::Debug for OutcomeIndex {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OutcomeIndex")
+            .field("dims", &self.dims)
+            .field("len", &self.points.len())
+            .field("trees", &self.levels.len())
+            .finish()
+    }
+}
+
+fn to_k<const K: usize>(p: &[f64; 4]) -> [f64; K] {
+    let mut a = [0.0; K];
+    a.copy_from_slice(&p[..K]);
+    a
+}
+
+impl OutcomeIndex {
+    /// An empty index for points of `dims` dimensions (2, 3 or 4).
+    pub fn new(dims: usize) -> Self {
+        assert!(
+            (2..=4).contains(&dims),
+            "outcome spaces have 2 to 4 dimensions"
+        );
+        OutcomeIndex {
+            dims,
+            points: Vec::new(),
+            items: Vec::new(),
+            levels: Vec::new(),
+            covered: 0,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// Adds a point (normalised coordinates) carrying `item`.
+    pub fn insert(&mut self, point: &[f64], item: u32) {
+        let mut p = [0.0; 4];
+        p[..self.dims].copy_from_slice(&point[..self.dims]);
+        self.points.push(p);
+        self.items.push(item);
+        if self.points.len() - self.covered >= BUFFER {
+            self.carry();
+        }
+    }
+
+    /// Turns the buffer into a tree, merging the newest trees not larger than it.
+    fn carry(&mut self) {
+        let mut start = self.covered;
+        let mut len = self.points.len() - self.covered;
+        while let Some(last) = self.levels.last() {
+            if last.len > len {
+                break;
+            }
+            start = last.start;
+            len += last.len;
+            self.levels.pop();
+        }
+        let pts = &self.points[start..start + len];
+        let built = match self.dims {
+            2 => ImmutableKdTree::new_from_slice(&pts.iter().map(to_k::<2>).collect::<Vec<_>>())
+                .map(Tree::D2),
+            3 => ImmutableKdTree::new_from_slice(&pts.iter().map(to_k::<3>).collect::<Vec<_>>())
+                .map(Tree::D3),
+            _ => ImmutableKdTree::new_from_slice(&pts.iter().map(to_k::<4>).collect::<Vec<_>>())
+                .map(Tree::D4),
+        };
+        match built {
+            Ok(tree) => {
+                self.levels.push(Level { tree, start, len });
+                self.covered = start + len;
+            }
+            // kiddo refuses only an empty slice, which never reaches here; keep scanning if it
+            // ever refuses another: slower, never wrong.
+            Err(_) => {
+                self.levels.clear();
+                self.covered = 0;
+            }
+        }
+    }
+
+    /// The `k` nearest points to `query`, nearest first (ties in insertion order).
+    pub fn nearest(&self, query: &[f64], k: usize) -> Vec<Neighbour> {
+        let Some(kk) = NonZero::new(k) else {
+            return Vec::new();
+        };
+        let mut q = [0.0; 4];
+        q[..self.dims].copy_from_slice(&query[..self.dims]);
+        // (squared distance, index into points)
+        let mut cand: Vec<(f64, usize)> = Vec::with_capacity(k * (self.levels.len() + 1) + BUFFER);
+        macro_rules! from_tree {
+            ($t:expr, $K:literal, $start:expr) => {
+                for r in $t
+                    .query(&to_k::<$K>(&q))
+                    .nearest_n::<SquaredEuclidean<f64>>(kk)
+                    .execute()
+                {
+                    cand.push((r.distance, $start + r.item as usize));
+                }
+            };
+        }
+        for l in &self.levels {
+            match &l.tree {
+                Tree::D2(t) => from_tree!(t, 2, l.start),
+                Tree::D3(t) => from_tree!(t, 3, l.start),
+                Tree::D4(t) => from_tree!(t, 4, l.start),
+            }
+        }
+        for (i, p) in self.points[self.covered..].iter().enumerate() {
+            let d: f64 = (0..self.dims).map(|j| (p[j] - q[j]) * (p[j] - q[j])).sum();
+            cand.push((d, self.covered + i));
+        }
+        cand.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        cand.truncate(k);
+        cand.into_iter()
+            .map(|(d, idx)| Neighbour {
+                dist2: d,
+                item: self.items[idx],
+                point: self.points[idx],
+            })
+            .collect()
+    }
+
+    /// Distance (not squared) to the nearest point, if any.
+    pub fn nearest_distance(&self, query: &[f64]) -> Option<f64> {
+        self.nearest(query, 1).first().map(|n| n.dist2.sqrt())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn matches_brute_force_with_duplicates_and_rebuilds() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for dims in 2..=4 {
+            let mut idx = OutcomeIndex::new(dims);
+            let mut pts: Vec<Vec<f64>> = Vec::new();
+            for i in 0..3000u32 {
+                // Many exact repeats, as repeated outcomes are.
+                let p: Vec<f64> = if i % 3 == 0 && !pts.is_empty() {
+                    pts[rng.random_range(0..pts.len())].clone()
+                } else {
+                    (0..dims).map(|_| rng.random_range(0.0..1.0)).collect()
+                };
+                idx.insert(&p, i + 100);
+                pts.push(p);
+                if i % 97 == 0 {
+                    let q: Vec<f64> = (0..dims).map(|_| rng.random_range(0.0..1.0)).collect();
+                    let got = idx.nearest(&q, 5);
+                    let mut want: Vec<f64> = pts
+                        .iter()
+                        .map(|p| p.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum())
+                        .collect();
+                    want.sort_by(f64::total_cmp);
+                    let gd: Vec<f64> = got.iter().map(|n| n.dist2).collect();
+                    assert_eq!(gd.len(), want.len().min(5));
+                    for (a, b) in gd.iter().zip(&want) {
+                        assert!((a - b).abs() < 1e-12, "dims {dims}: {gd:?} vs {want:?}");
+                    }
+                    for n in &got {
+                        let p = &pts[(n.item - 100) as usize];
+                        let d: f64 = p.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum();
+                        assert!((d - n.dist2).abs() < 1e-12, "item maps to its point");
+                    }
+                }
+            }
+        }
+    }
+}

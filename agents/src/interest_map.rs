@@ -1,0 +1,410 @@
+//! The interest map (paper, section 3.3.2; SAGG-RIAC): per outcome space a tree of regions, each
+//! keeping its points in time order with their strategy and interest. The interest of
+//! (region, strategy) is the mean of its last W values; a region holding more than N points
+//! splits in two where |L| |R| (interest_L - interest_R)^2 is largest. (region, strategy) is chosen
+//! by roulette wheel on interest, with a uniform floor so that nothing starves; the goal is uniform
+//! in the region.
+
+use common::outcome::MAX_DIMS;
+use common::Space;
+use rand::Rng;
+use std::collections::VecDeque;
+
+#[derive(Debug, Clone, Copy)]
+struct Point {
+    x: [f64; MAX_DIMS],
+    strategy: u16,
+    interest: f64,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Recent {
+    values: VecDeque<f64>,
+    sum: f64,
+}
+
+impl Recent {
+    fn push(&mut self, v: f64, window: usize) {
+        self.values.push_back(v);
+        self.sum += v;
+        if self.values.len() > window {
+            self.sum -= self.values.pop_front().unwrap_or(0.0);
+        }
+    }
+
+    fn mean(&self) -> f64 {
+        if self.values.is_empty() {
+            0.0
+        } else {
+            self.sum / self.values.len() as f64
+        }
+    }
+}
+
+/// A region of one space: a box of normalised coordinates.
+#[derive(Debug, Clone)]
+pub struct Region {
+    pub low: [f64; MAX_DIMS],
+    pub high: [f64; MAX_DIMS],
+    points: Vec<Point>,
+    recent: Vec<Recent>,
+}
+
+impl Region {
+    fn new(low: [f64; MAX_DIMS], high: [f64; MAX_DIMS], n_strategies: usize) -> Self {
+        Region {
+            low,
+            high,
+            points: Vec::new(),
+            recent: vec![Recent::default(); n_strategies],
+        }
+    }
+
+    /// Interest of this region for a strategy.
+    pub fn interest(&self, strategy: usize) -> f64 {
+        self.recent[strategy].mean()
+    }
+
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+}
+
+#[derive(Debug, Clone)]
+enum Node {
+    Leaf(usize),
+    Split {
+        dim: usize,
+        value: f64,
+        left: usize,
+        right: usize,
+    },
+}
+
+#[derive(Debug, Clone)]
+struct SpaceMap {
+    space: Space,
+    dims: usize,
+    nodes: Vec<Node>,
+    regions: Vec<Region>,
+}
+
+impl SpaceMap {
+    fn leaf_of(&self, x: &[f64]) -> usize {
+        let mut n = 0;
+        loop {
+            match self.nodes[n] {
+                Node::Leaf(r) => return r,
+                Node::Split {
+                    dim,
+                    value,
+                    left,
+                    right,
+                } => n = if x[dim] < value { left } else { right },
+            }
+        }
+    }
+
+    fn node_of_region(&self, region: usize) -> usize {
+        self.nodes
+            .iter()
+            .position(|n| matches!(n, Node::Leaf(r) if *r == region))
+            .unwrap_or(0)
+    }
+}
+
+/// The interest map of a learner.
+#[derive(Debug, Clone)]
+pub struct InterestMap {
+    maps: Vec<SpaceMap>,
+    /// allowed[space][strategy]
+    allowed: Vec<Vec<bool>>,
+    n_strategies: usize,
+    window: usize,
+    split: usize,
+    uniform: f64,
+    /// Regions narrower than this (normalised) on every dimension do not split.
+    min_width: f64,
+}
+
+/// A choice of the map: a space, a goal in normalised coordinates and a strategy.
+#[derive(Debug, Clone, Copy)]
+pub struct Choice {
+    pub space: Space,
+    pub goal: [f64; MAX_DIMS],
+    pub strategy: usize,
+}
+
+impl InterestMap {
+    /// A map with one region per space; `allowed[i][s]` says whether strategy s serves spaces[i].
+    pub fn new(
+        spaces: &[Space],
+        allowed: Vec<Vec<bool>>,
+        window: usize,
+        split: usize,
+        uniform: f64,
+    ) -> Self {
+        let n_strategies = allowed.first().map_or(0, |a| a.len());
+        let maps = spaces
+            .iter()
+            .map(|&s| SpaceMap {
+                space: s,
+                dims: s.dims(),
+                nodes: vec![Node::Leaf(0)],
+                regions: vec![Region::new([0.0; MAX_DIMS], [1.0; MAX_DIMS], n_strategies)],
+            })
+            .collect();
+        InterestMap {
+            maps,
+            allowed,
+            n_strategies,
+            window,
+            split,
+            uniform,
+            min_width: 1e-3,
+        }
+    }
+
+    /// Number of regions per space, in the map's space order.
+    pub fn region_counts(&self) -> Vec<(Space, usize)> {
+        self.maps
+            .iter()
+            .map(|m| (m.space, m.regions.len()))
+            .collect()
+    }
+
+    /// Every region of a space.
+    pub fn regions(&self, s: Space) -> &[Region] {
+        self.maps
+            .iter()
+            .find(|m| m.space == s)
+            .map_or(&[], |m| m.regions.as_slice())
+    }
+
+    fn uniform_in(&self, m: &SpaceMap, r: &Region, rng: &mut impl Rng) -> [f64; MAX_DIMS] {
+        let mut g = [0.0; MAX_DIMS];
+        for (d, v) in g.iter_mut().enumerate().take(m.dims) {
+            *v = if r.high[d] > r.low[d] {
+                rng.random_range(r.low[d]..r.high[d])
+            } else {
+                r.low[d]
+            };
+        }
+        g
+    }
+
+    /// Uniform choice: a space, a goal in it and a strategy serving it.
+    pub fn choose_uniform(&self, rng: &mut impl Rng) -> Option<Choice> {
+        let pairs: Vec<(usize, usize)> = (0..self.maps.len())
+            .flat_map(|i| {
+                (0..self.n_strategies)
+                    .filter(move |&s| self.allowed[i][s])
+                    .map(move |s| (i, s))
+            })
+            .collect();
+        if pairs.is_empty() {
+            return None;
+        }
+        let (i, s) = pairs[rng.random_range(0..pairs.len())];
+        let m = &self.maps[i];
+        let root = Region::new([0.0; MAX_DIMS], [1.0; MAX_DIMS], 0);
+        Some(Choice {
+            space: m.space,
+            goal: self.uniform_in(m, &root, rng),
+            strategy: s,
+        })
+    }
+
+    /// Roulette wheel on (region, strategy) interest, uniform with probability `uniform` (or when
+    /// nothing has interest yet).
+    pub fn choose(&self, rng: &mut impl Rng) -> Option<Choice> {
+        let mut entries: Vec<(usize, usize, usize, f64)> = Vec::new();
+        for (i, m) in self.maps.iter().enumerate() {
+            for (r, region) in m.regions.iter().enumerate() {
+                for s in 0..self.n_strategies {
+                    if self.allowed[i][s] {
+                        entries.push((i, r, s, region.interest(s).max(0.0)));
+                    }
+                }
+            }
+        }
+        if entries.is_empty() {
+            return None;
+        }
+        let total: f64 = entries.iter().map(|e| e.3).sum();
+        let pick = if total <= 0.0 || rng.random::<f64>() < self.uniform {
+            rng.random_range(0..entries.len())
+        } else {
+            let mut t = rng.random::<f64>() * total;
+            let mut k = entries.len() - 1;
+            for (j, e) in entries.iter().enumerate() {
+                if t < e.3 {
+                    k = j;
+                    break;
+                }
+                t -= e.3;
+            }
+            k
+        };
+        let (i, r, s, _) = entries[pick];
+        let m = &self.maps[i];
+        Some(Choice {
+            space: m.space,
+            goal: self.uniform_in(m, &m.regions[r], rng),
+            strategy: s,
+        })
+    }
+
+    /// Adds a point of `space` (normalised coordinates) with the interest it got from `strategy`.
+    pub fn add(&mut self, space: Space, x: &[f64], strategy: usize, interest: f64) {
+        let (window, split, min_width) = (self.window, self.split, self.min_width);
+        let Some(m) = self.maps.iter_mut().find(|m| m.space == space) else {
+            return;
+        };
+        let mut p = [0.0; MAX_DIMS];
+        for d in 0..m.dims {
+            p[d] = x[d].clamp(0.0, 1.0);
+        }
+        let r = m.leaf_of(&p);
+        let region = &mut m.regions[r];
+        region.points.push(Point {
+            x: p,
+            strategy: strategy as u16,
+            interest,
+        });
+        region.recent[strategy].push(interest, window);
+        if region.points.len() > split {
+            split_region(m, r, window, min_width, self.n_strategies);
+        }
+    }
+}
+
+/// Splits region `r` of `m` in two where |L| |R| (mean_L - mean_R)^2 is largest; the widest
+/// dimension's middle when the interests do not tell the halves apart.
+fn split_region(m: &mut SpaceMap, r: usize, window: usize, min_width: f64, n_strategies: usize) {
+    let region = &m.regions[r];
+    let n = region.points.len();
+    let mut best: Option<(f64, usize, f64)> = None;
+    for d in 0..m.dims {
+        if region.high[d] - region.low[d] < 2.0 * min_width {
+            continue;
+        }
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| region.points[a].x[d].total_cmp(&region.points[b].x[d]));
+        let total: f64 = region.points.iter().map(|p| p.interest).sum();
+        let mut left = 0.0;
+        for k in 1..n {
+            left += region.points[order[k - 1]].interest;
+            let (xa, xb) = (
+                region.points[order[k - 1]].x[d],
+                region.points[order[k]].x[d],
+            );
+            if xb <= xa {
+                continue;
+            }
+            let value = (xa + xb) / 2.0;
+            if value - region.low[d] < min_width || region.high[d] - value < min_width {
+                continue;
+            }
+            let (nl, nr) = (k as f64, (n - k) as f64);
+            let gain = nl * nr * (left / nl - (total - left) / nr).powi(2);
+            if best.is_none_or(|b| gain > b.0) {
+                best = Some((gain, d, value));
+            }
+        }
+    }
+    let (dim, value) = match best {
+        Some((g, d, v)) if g > 0.0 => (d, v),
+        _ => {
+            let d = (0..m.dims)
+                .max_by(|&a, &b| {
+                    (region.high[a] - region.low[a]).total_cmp(&(region.high[b] - region.low[b]))
+                })
+                .unwrap_or(0);
+            if region.high[d] - region.low[d] < 2.0 * min_width {
+                return;
+            }
+            (d, (region.low[d] + region.high[d]) / 2.0)
+        }
+    };
+    let old = m.regions[r].clone();
+    let mut high_l = old.high;
+    high_l[dim] = value;
+    let mut low_r = old.low;
+    low_r[dim] = value;
+    let mut left = Region::new(old.low, high_l, n_strategies);
+    let mut right = Region::new(low_r, old.high, n_strategies);
+    for p in &old.points {
+        let side = if p.x[dim] < value {
+            &mut left
+        } else {
+            &mut right
+        };
+        side.points.push(*p);
+        side.recent[p.strategy as usize].push(p.interest, window);
+    }
+    let node = m.node_of_region(r);
+    let rr = m.regions.len();
+    m.regions[r] = left;
+    m.regions.push(right);
+    let (ln, rn) = (m.nodes.len(), m.nodes.len() + 1);
+    m.nodes.push(Node::Leaf(r));
+    m.nodes.push(Node::Leaf(rr));
+    m.nodes[node] = Node::Split {
+        dim,
+        value,
+        left: ln,
+        right: rn,
+    };
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn regions_split_between_high_and_low_interest_and_the_wheel_follows() {
+        let mut map = InterestMap::new(&[Space::Omega0], vec![vec![true]], 20, 100, 0.0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        for i in 0..101 {
+            let x = (i as f64 + 0.5) / 101.0;
+            map.add(Space::Omega0, &[x, 0.5], 0, if x < 0.3 { 1.0 } else { 0.0 });
+        }
+        let regions = map.regions(Space::Omega0);
+        assert_eq!(regions.len(), 2);
+        let boundary = regions[0].high[0];
+        assert!(
+            (boundary - 0.3).abs() < 0.02,
+            "split near the interest edge: {boundary}"
+        );
+        let picks = (0..200)
+            .filter_map(|_| map.choose(&mut rng))
+            .filter(|c| c.goal[0] < boundary)
+            .count();
+        assert_eq!(
+            picks, 200,
+            "only the interesting region is picked without a uniform floor"
+        );
+    }
+
+    #[test]
+    fn strategies_only_serve_their_spaces() {
+        let map = InterestMap::new(
+            &[Space::Omega0, Space::Omega1],
+            vec![vec![true, false], vec![true, true]],
+            20,
+            100,
+            1.0,
+        );
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        for _ in 0..100 {
+            let c = map.choose(&mut rng).unwrap();
+            assert!(!(c.space == Space::Omega0 && c.strategy == 1));
+        }
+    }
+}

@@ -1,0 +1,256 @@
+//! The learner's memory (paper, section 3.3: Memo): every step of every action it executed, with
+//! the outcomes reached so far, and every procedure it carried out, with what it reached.
+//!
+//! Indexed by one kd-tree per outcome space for actions and one per outcome space for procedures
+//! (the procedure's pair of spaces is kept in its record and filtered after the search), all
+//! incremental. A transferred procedure dataset (SGIM-TL) has indexes of its own: it serves local
+//! exploration of procedures only, never the inverse model's exploitation, interest or evaluation.
+
+use crate::index::{Neighbour, OutcomeIndex};
+use common::outcome::{Bounds, MAX_DIMS, N_SPACES};
+use common::teacher::Procedure;
+use common::{Action, Outcomes, Space};
+
+/// One step of an executed action: the prefix of `len` primitives of episode `episode`. Its
+/// outcomes live in the indexes (see [`Memory::add_episode`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Record {
+    pub episode: u32,
+    pub len: u16,
+}
+
+/// A procedure carried out, the length of the action it became, and what that action reached.
+/// Also the record of a transferred dataset (SGIM-TL).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProcedureRecord {
+    pub procedure: Procedure,
+    pub len: usize,
+    pub outcomes: Outcomes,
+}
+
+/// A stored candidate found near a goal, with its performance d * gamma^n and its outcome
+/// (normalised).
+#[derive(Debug, Clone, Copy)]
+pub struct Candidate {
+    pub id: u32,
+    pub distance: f64,
+    pub perf: f64,
+    pub outcome: [f64; MAX_DIMS],
+}
+
+#[derive(Debug)]
+pub struct Memory {
+    bounds: [Bounds; N_SPACES],
+    gamma: f64,
+    actions: Vec<Action>,
+    records: Vec<Record>,
+    action_index: Vec<OutcomeIndex>,
+    procedures: Vec<ProcedureRecord>,
+    procedure_index: Vec<OutcomeIndex>,
+    transferred: Vec<ProcedureRecord>,
+    transferred_index: Vec<OutcomeIndex>,
+}
+
+fn indexes() -> Vec<OutcomeIndex> {
+    Space::ALL
+        .iter()
+        .map(|s| OutcomeIndex::new(s.dims()))
+        .collect()
+}
+
+impl Memory {
+    /// An empty memory; `bounds` normalises each space, `gamma` weighs action length in perf.
+    pub fn new(bounds: [Bounds; N_SPACES], gamma: f64) -> Self {
+        Memory {
+            bounds,
+            gamma,
+            actions: Vec::new(),
+            records: Vec::new(),
+            action_index: indexes(),
+            procedures: Vec::new(),
+            procedure_index: indexes(),
+            transferred: Vec::new(),
+            transferred_index: indexes(),
+        }
+    }
+
+    /// gamma of perf = d * gamma^n.
+    pub fn gamma(&self) -> f64 {
+        self.gamma
+    }
+
+    pub fn bounds(&self, s: Space) -> &Bounds {
+        &self.bounds[s.index()]
+    }
+
+    pub fn normalise(&self, s: Space, x: &[f64]) -> [f64; MAX_DIMS] {
+        self.bounds[s.index()].normalise(x)
+    }
+
+    /// Stores an executed action and the outcomes of its completed steps (one record each).
+    /// A step's outcome in a space is indexed only when it differs from the step before's: the
+    /// shorter prefix reaches the same point with a better perf, so the longer one could never be
+    /// chosen, and the indexes stay small.
+    pub fn add_episode(&mut self, action: &Action, steps: &[Outcomes]) {
+        let episode = self.actions.len() as u32;
+        self.actions.push(action.clone());
+        let mut prev = Outcomes::default();
+        for (i, o) in steps.iter().enumerate() {
+            let id = self.records.len() as u32;
+            for (s, out) in o.iter() {
+                if prev.get(s) != Some(out) {
+                    let n = self.normalise(s, out.as_slice());
+                    self.action_index[s.index()].insert(&n, id);
+                }
+            }
+            prev = *o;
+            self.records.push(Record {
+                episode,
+                len: (i + 1) as u16,
+            });
+        }
+    }
+
+    /// Stores a procedure carried out as an action of `len` primitives reaching `outcomes`.
+    pub fn add_procedure(&mut self, procedure: Procedure, len: usize, outcomes: Outcomes) {
+        let r = ProcedureRecord {
+            procedure,
+            len,
+            outcomes,
+        };
+        Self::push_procedure(
+            &self.bounds,
+            &mut self.procedures,
+            &mut self.procedure_index,
+            r,
+        );
+    }
+
+    /// Stores a transferred procedure (SGIM-TL): for local exploration only.
+    pub fn add_transferred(&mut self, record: ProcedureRecord) {
+        Self::push_procedure(
+            &self.bounds,
+            &mut self.transferred,
+            &mut self.transferred_index,
+            record,
+        );
+    }
+
+    fn push_procedure(
+        bounds: &[Bounds; N_SPACES],
+        list: &mut Vec<ProcedureRecord>,
+        index: &mut [OutcomeIndex],
+        record: ProcedureRecord,
+    ) {
+        let id = list.len() as u32;
+        for (s, out) in record.outcomes.iter() {
+            let n = bounds[s.index()].normalise(out.as_slice());
+            index[s.index()].insert(&n, id);
+        }
+        list.push(record);
+    }
+
+    pub fn records(&self) -> &[Record] {
+        &self.records
+    }
+
+    pub fn record(&self, id: u32) -> &Record {
+        &self.records[id as usize]
+    }
+
+    pub fn procedures(&self) -> &[ProcedureRecord] {
+        &self.procedures
+    }
+
+    pub fn procedure(&self, id: u32) -> &ProcedureRecord {
+        &self.procedures[id as usize]
+    }
+
+    pub fn transferred(&self) -> &[ProcedureRecord] {
+        &self.transferred
+    }
+
+    pub fn transferred_procedure(&self, id: u32) -> &ProcedureRecord {
+        &self.transferred[id as usize]
+    }
+
+    pub fn episodes(&self) -> usize {
+        self.actions.len()
+    }
+
+    /// The action of a record: its episode's first `len` primitives.
+    pub fn action_of(&self, r: &Record) -> Action {
+        self.actions[r.episode as usize].prefix(r.len as usize)
+    }
+
+    /// Number of distinct action outcomes indexed in space `s`.
+    pub fn reached(&self, s: Space) -> usize {
+        self.action_index[s.index()].len()
+    }
+
+    /// Normalised distance from `goal` (raw coordinates) to the nearest outcome reached in its
+    /// space, if any.
+    pub fn nearest_distance(&self, s: Space, goal: &[f64]) -> Option<f64> {
+        self.action_index[s.index()].nearest_distance(&self.normalise(s, goal))
+    }
+
+    /// Normalised distance to the nearest procedure outcome (own and transferred).
+    pub fn nearest_procedure_distance(
+        &self,
+        s: Space,
+        goal: &[f64],
+        with_transferred: bool,
+    ) -> Option<f64> {
+        let n = self.normalise(s, goal);
+        let own = self.procedure_index[s.index()].nearest_distance(&n);
+        let tr = if with_transferred {
+            self.transferred_index[s.index()].nearest_distance(&n)
+        } else {
+            None
+        };
+        match (own, tr) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
+    }
+
+    fn candidates(&self, found: Vec<Neighbour>, len_of: impl Fn(u32) -> u16) -> Vec<Candidate> {
+        found
+            .into_iter()
+            .map(|n| {
+                let d = n.dist2.sqrt();
+                Candidate {
+                    id: n.item,
+                    distance: d,
+                    perf: d * self.gamma.powi(len_of(n.item) as i32),
+                    outcome: n.point,
+                }
+            })
+            .collect()
+    }
+
+    /// The `k` nearest action records to `goal` in space `s`, with their perf.
+    pub fn nearest_actions(&self, s: Space, goal: &[f64], k: usize) -> Vec<Candidate> {
+        let found = self.action_index[s.index()].nearest(&self.normalise(s, goal), k);
+        self.candidates(found, |id| self.records[id as usize].len)
+    }
+
+    /// The `k` nearest own procedure records to `goal` in space `s`, with their perf.
+    pub fn nearest_procedures(&self, s: Space, goal: &[f64], k: usize) -> Vec<Candidate> {
+        let found = self.procedure_index[s.index()].nearest(&self.normalise(s, goal), k);
+        self.candidates(found, |id| self.procedures[id as usize].len as u16)
+    }
+
+    /// The `k` nearest transferred procedure records (SGIM-TL).
+    pub fn nearest_transferred(&self, s: Space, goal: &[f64], k: usize) -> Vec<Candidate> {
+        let found = self.transferred_index[s.index()].nearest(&self.normalise(s, goal), k);
+        self.candidates(found, |id| self.transferred[id as usize].len as u16)
+    }
+}
+
+/// The candidate with the lowest perf (the first on ties).
+pub fn best(c: &[Candidate]) -> Option<Candidate> {
+    c.iter()
+        .copied()
+        .reduce(|a, b| if b.perf < a.perf { b } else { a })
+}

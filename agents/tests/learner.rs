@@ -1,0 +1,174 @@
+//! The learner on small fixed-seed runs: memory and inverse model, determinism, learning progress,
+//! transfer datasets.
+
+use agents::algorithm::AlgorithmConfig;
+use agents::learner::Learner;
+use agents::memory::Memory;
+use agents::run::{self, RunContext, RunSpec};
+use agents::testbench::Testbench;
+use common::{Action, Outcome, Outcomes, Setup, Space};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, OnceLock};
+
+fn setup_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../configs/setups/{name}.toml"))
+}
+
+/// A setup with its teachers and testbench, built once per test binary.
+fn context(name: &str) -> &'static RunContext {
+    static CONTEXTS: OnceLock<Mutex<HashMap<String, &'static RunContext>>> = OnceLock::new();
+    let mut map = CONTEXTS.get_or_init(Default::default).lock().unwrap();
+    map.entry(name.to_string()).or_insert_with(|| {
+        let setup = Setup::load(&setup_path(name)).unwrap();
+        let teachers = teachers::build_teachers(&setup).unwrap();
+        let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
+        Box::leak(Box::new(RunContext {
+            setup,
+            teachers,
+            testbench,
+        }))
+    })
+}
+
+fn spec(algorithm: &str, iterations: usize, seed: u64) -> RunSpec {
+    RunSpec {
+        algorithm: AlgorithmConfig::resolve(algorithm).unwrap(),
+        run: 0,
+        iterations,
+        seed,
+        evaluate_every: iterations / 4,
+        execution_sample: 10,
+    }
+}
+
+#[test]
+fn the_inverse_model_returns_the_stored_action_nearest_in_perf() {
+    let setup = Setup::load(&setup_path("planar-arm")).unwrap();
+    let world = setup.world();
+    let bounds = Space::ALL.map(|s| world.bounds(s));
+    let mut memory = Memory::new(bounds, 1.2);
+    let at = |x: f64, y: f64| {
+        let mut o = Outcomes::default();
+        o.set(Space::Omega0, Some(Outcome::new(&[x, y])));
+        o
+    };
+    let a1 = Action::new(7, vec![0.1; 7]).unwrap();
+    let a2 = Action::new(7, vec![0.2; 14]).unwrap();
+    memory.add_episode(&a1, &[at(0.5, 0.5)]);
+    // Two primitives: the second step ends at x = 0.511 (x spans 1.5 m, so d = |dx| / 1.5).
+    memory.add_episode(&a2, &[at(0.0, 0.0), at(0.511, 0.5)]);
+    // Goal x = 0.5058: the two-primitive action is nearer (0.0052 against 0.0058) but its perf
+    // 0.0052 * 1.44 loses to 0.0058 * 1.2: length counts.
+    let plan =
+        agents::inverse_model::inverse(&memory, Space::Omega0, &[0.5058, 0.5], 5, 4).unwrap();
+    assert_eq!(plan.action, a1);
+    // Goal x = 0.52: 0.009 * 1.44 beats 0.02 * 1.2.
+    let plan = agents::inverse_model::inverse(&memory, Space::Omega0, &[0.52, 0.5], 5, 4).unwrap();
+    assert_eq!(plan.action, a2);
+    let plan = agents::inverse_model::inverse(&memory, Space::Omega0, &[0.0, 0.01], 5, 4).unwrap();
+    assert_eq!(plan.action, a2.prefix(1));
+    assert_eq!(memory.records().len(), 3);
+}
+
+#[test]
+fn a_seed_fixes_a_run_byte_for_byte() {
+    for (setup, alg) in [("planar-arm", "GoalBabbling"), ("simulation", "SGIM-PB")] {
+        let ctx = context(setup);
+        let s = spec(alg, 200, 11);
+        let a = run::run(ctx, &s, None, &mut |_| {}).unwrap();
+        let b = run::run(ctx, &s, None, &mut |_| {}).unwrap();
+        assert_eq!(
+            run::csv_files(std::slice::from_ref(&a)),
+            run::csv_files(&[b]),
+            "{setup} {alg}"
+        );
+        let c = run::run(ctx, &spec(alg, 200, 12), None, &mut |_| {}).unwrap();
+        assert_ne!(
+            run::csv_files(&[a])[0],
+            run::csv_files(&[c])[0],
+            "another seed, another run"
+        );
+    }
+}
+
+#[test]
+fn goal_babbling_lowers_the_planar_arm_error() {
+    let ctx = context("planar-arm");
+    let out = run::run(ctx, &spec("GoalBabbling", 1000, 3), None, &mut |_| {}).unwrap();
+    let first = out.evaluations.first().unwrap().1.all;
+    let last = out.evaluations.last().unwrap().1.all;
+    assert_eq!(first, 5.0, "nothing reached before the first episode");
+    assert!(
+        last < 0.1,
+        "after 1,000 episodes the hand reaches near every goal: {last}"
+    );
+    let exec = out.executions.last().unwrap().1.all;
+    assert!(
+        exec < 0.2,
+        "and M's actions get near when executed (the hand is noisy): {exec}"
+    );
+}
+
+#[test]
+fn transfer_datasets_round_trip_and_bad_ones_are_refused() {
+    let ctx = context("simulation");
+    let out = run::run(ctx, &spec("SGIM-PB", 300, 5), None, &mut |_| {}).unwrap();
+    assert!(!out.procedures.is_empty(), "SGIM-PB carried out procedures");
+    let dir = std::env::temp_dir().join(format!("sgim-transfer-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("p.mcap");
+    agents::transfer::write(&file, "simulation", ctx.setup.world(), &out.procedures).unwrap();
+    let left = Setup::load(&setup_path("left-arm")).unwrap();
+    let back = agents::transfer::read(&file, "left-arm", left.world()).unwrap();
+    assert_eq!(back.len(), out.procedures.len());
+    assert!(
+        back == out.procedures,
+        "the left arm reads the right arm's dataset, bit for bit"
+    );
+    // Another table: refused.
+    let planar = Setup::load(&setup_path("planar-arm")).unwrap();
+    let e = agents::transfer::read(&file, "planar-arm", planar.world())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("does not fit"), "{e}");
+    // A torn file: refused.
+    let bytes = std::fs::read(&file).unwrap();
+    let torn = dir.join("torn.mcap");
+    std::fs::write(&torn, &bytes[..bytes.len() / 2]).unwrap();
+    assert!(agents::transfer::read(&torn, "simulation", ctx.setup.world()).is_err());
+    std::fs::write(&torn, b"garbage").unwrap();
+    assert!(agents::transfer::read(&torn, "simulation", ctx.setup.world()).is_err());
+    std::fs::remove_dir_all(&dir).ok();
+    // SGIM-TL uses it; SGIM-PB refuses it; SGIM-TL without it is refused.
+    let tl = run::run(ctx, &spec("SGIM-TL", 50, 5), Some(&back), &mut |_| {}).unwrap();
+    assert_eq!(tl.transferred_procedures, back.len());
+    assert!(run::run(ctx, &spec("SGIM-PB", 50, 5), Some(&back), &mut |_| {}).is_err());
+    assert!(run::run(ctx, &spec("SGIM-TL", 50, 5), None, &mut |_| {}).is_err());
+}
+
+#[test]
+fn the_teachers_baseline_does_not_learn() {
+    let ctx = context("simulation");
+    let out = run::run(ctx, &spec("Teachers", 100, 1), None, &mut |_| {}).unwrap();
+    let errs: Vec<f64> = out.evaluations.iter().map(|e| e.1.all).collect();
+    assert!(errs.windows(2).all(|w| w[0] == w[1]), "{errs:?}");
+    assert!(errs[0] < 5.0, "it knows the action teachers' demos");
+    assert!(out.choices.is_empty());
+}
+
+#[test]
+fn a_learner_names_a_missing_teacher() {
+    let ctx = context("planar-arm");
+    let e = Learner::new(
+        ctx.setup.world().clone(),
+        AlgorithmConfig::resolve("SGIM-PB").unwrap(),
+        &ctx.teachers,
+        None,
+        0,
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(e.contains("ActionTeacher0"), "{e}");
+}

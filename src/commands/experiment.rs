@@ -1,0 +1,83 @@
+use agents::experiment::{Experiment, Progress};
+use anyhow::{Context, Result};
+use indicatif::{MultiProgress, ProgressBar};
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The experiment file (configs/experiments/*.toml).
+    file: PathBuf,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+struct Bars {
+    multi: MultiProgress,
+    bars: Mutex<HashMap<usize, ProgressBar>>,
+}
+
+impl Progress for Bars {
+    fn start(&self, job: usize, label: &str, total: usize) {
+        let b = self.multi.add(super::progress::bar(label, total));
+        self.bars
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(job, b);
+    }
+    fn update(&self, job: usize, done: usize) {
+        if let Some(b) = self
+            .bars
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(&job)
+        {
+            b.set_position(done as u64);
+        }
+    }
+    fn finish(&self, job: usize) {
+        if let Some(b) = self
+            .bars
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .remove(&job)
+        {
+            b.finish_and_clear();
+        }
+    }
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let exp = Experiment::load(&a.file)?;
+    let bars = Bars {
+        multi: MultiProgress::new(),
+        bars: Mutex::new(HashMap::new()),
+    };
+    let (_, table) = exp
+        .run(&a.out, &bars)
+        .with_context(|| format!("experiment {}", a.file.display()))?;
+    let spaces: Vec<String> = table
+        .first()
+        .map(|r| r.1.iter().map(|c| c.0.clone()).collect())
+        .unwrap_or_default();
+    println!(
+        "final error (coverage, mean ± std over {} runs, {} iterations):",
+        exp.config.runs, exp.config.iterations
+    );
+    print!("{:<14}", "algorithm");
+    for s in &spaces {
+        print!("{s:>16}");
+    }
+    println!();
+    for (alg, row) in &table {
+        print!("{alg:<14}");
+        for (_, st) in row {
+            print!("{:>16}", format!("{:.3} ± {:.3}", st.mean, st.std));
+        }
+        println!();
+    }
+    println!("results in {}", a.out.display());
+    Ok(())
+}
