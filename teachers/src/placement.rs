@@ -144,12 +144,13 @@ impl Placements {
     }
 
     /// Object positions (blue, green) that make the burst sound `sound` = (f, l, b), placeable
-    /// and reachable, by inverting the sound's formulas:
+    /// and if possible reachable, by inverting the sound's formulas:
     /// f gives blue's distance to its nearest corner, d_min = D (1 - f) / 4; l the blue-green
     /// distance, r = r_min (D / r_min)^((1 - l) / 2); b the polar angle of green around blue,
     /// |phi| = pi (b - 0.05) / 0.95. Free: the corner, where on the arc around it, and the sign
-    /// of phi. Of the exact answers that are feasible, the one farthest from breaking a rule;
-    /// when none is, the feasible pair whose sound is nearest (normalised distance), refined
+    /// of phi. Of the exact answers, the one farthest from breaking a rule among those with
+    /// both objects reachable, else among those with both on the table; when none is on the
+    /// table, the reachable, placeable pair whose sound is nearest (normalised distance), refined
     /// locally. Returns (blue, green, exact).
     pub fn invert_sound(&self, sound: [f64; 3]) -> Option<([f64; 2], [f64; 2], bool)> {
         if self.table.objects.len() != 2 {
@@ -172,7 +173,10 @@ impl Placements {
             ([t.x[1], t.y[1]], PI),
         ];
         let bounds = t.bounds(common::Space::Omega4);
-        let mut best: Option<(f64, [f64; 2], [f64; 2])> = None;
+        // The best exact answer with both objects reachable, and the best with both merely on
+        // the table (the next choice when no reachable one exists).
+        let mut reachable: Option<(f64, [f64; 2], [f64; 2])> = None;
+        let mut on_table: Option<(f64, [f64; 2], [f64; 2])> = None;
         for (c, a0) in corners {
             for s in 0..=ARC_SAMPLES {
                 let a = a0 + PI / 2.0 * s as f64 / ARC_SAMPLES as f64;
@@ -182,7 +186,7 @@ impl Placements {
                         blue[0] + r * (sign * phi).cos(),
                         blue[1] + r * (sign * phi).sin(),
                     ];
-                    if !self.pair_feasible(blue, green) {
+                    if !self.pair_on_table(blue, green) {
                         continue;
                     }
                     // The sound must really be the goal's: blue's nearest corner must be c.
@@ -191,17 +195,32 @@ impl Placements {
                         continue;
                     }
                     let slack = self.slack(blue, green);
+                    let best = if self.pair_feasible(blue, green) {
+                        &mut reachable
+                    } else {
+                        &mut on_table
+                    };
                     if best.is_none_or(|(bs, _, _)| slack > bs) {
-                        best = Some((slack, blue, green));
+                        *best = Some((slack, blue, green));
                     }
                 }
             }
         }
-        if let Some((_, blue, green)) = best {
+        if let Some((_, blue, green)) = reachable.or(on_table) {
             return Some((blue, green, true));
         }
         self.nearest_sound([f, l, b])
             .map(|(bl, gr)| (bl, gr, false))
+    }
+
+    /// Whether blue at `b` then green at `g` follow the table's rules, reachable or not: both on
+    /// the table, blue `clearance` away from green's start, green away from blue.
+    pub fn pair_on_table(&self, b: [f64; 2], g: [f64; 2]) -> bool {
+        let Some(green) = self.start(1) else {
+            return false;
+        };
+        let c = self.clearance();
+        self.table.contains(b) && self.table.contains(g) && dist(b, green) >= c && dist(g, b) >= c
     }
 
     /// How far a feasible pair is from breaking a rule (m): its distance to the table's edges

@@ -9,9 +9,12 @@
 //! - ProceduralTeacher4, Omega4 -> (Omega1, Omega2): object positions that make that sound (the
 //!   sound formulas inverted, [`Placements::invert_sound`]).
 //!
-//! A goal that breaks the table's rules (a blue place overlapping green's start, a sound no
-//! reachable positions make) is answered with the nearest feasible one; the demo's outcome is
-//! what the procedure reaches when its subgoals are, so a learner can tell.
+//! A place the arm cannot reach, or that breaks the table's rules (blue overlapping green's
+//! start, green overlapping blue), is answered with the nearest place that works (among the
+//! reach map's nodes and the goal's projections onto the forbidden disks' edges). A sound is
+//! answered exactly with reachable positions when it can be, else exactly with positions merely
+//! on the table, else with the reachable positions whose sound is nearest. Either way the demo's
+//! outcome is what the procedure reaches when its subgoals are, so a learner can tell.
 //!
 //! Limited repertoire (physical setup, `demos = N` and `from = "ActionTeacherK"`): the subgoals
 //! reached by that action teacher's demos' primitives: for Omega1 and Omega2 the two touches as
