@@ -4,8 +4,11 @@
 //! Action teachers need joint angles for "the tip on this table point": the goals of their
 //! primitives' DMPs. The task is the tip's position, plus optionally the tip's z axis pointing
 //! straight down (the hand vertical, so that the fingertip meets the table before the hand's box
-//! does). Joint limits are box constraints, enforced by clamping after every step; the seven joints
-//! leave the rotation about the hand's axis free.
+//! does). The position comes first, the hand's axis is corrected in the null space of the
+//! position task (task-priority damped least squares), so that where joint bounds forbid a
+//! vertical hand the tip still gets there. Joint bounds are box constraints: a joint at a bound
+//! that the step would push further out drops out of that step, and every step is clamped. The
+//! seven joints leave the rotation about the hand's axis free.
 //!
 //! Jacobian of a revolute joint i with axis a_i through p_i: position column a_i x (p_tip - p_i),
 //! and for the hand's axis z_tip, d z_tip = (a_i x z_tip) dq_i.

@@ -1,15 +1,21 @@
 //! One primitive that touches the table at a given point, from a given arm state: how an action
 //! teacher makes each step of its demonstrations.
 //!
-//! A first guess comes from inverse kinematics: the DMP goals put the tip a little below the
-//! table top under the target, the hand vertical, so that the path crosses the top near the target
-//! (the table stops the arm at the crossing, so the goal itself is never reached). Where the arm
-//! already rests on the table (every primitive after a touch), a straight path in joint space
-//! would cross the top again at once; the forcing weights then give each joint its own timing:
-//! joints whose motion raises the tip move early, those that lower it late, so that the tip lifts
-//! first and comes down on the target. A seeded (1+1) evolution strategy over the normalised
-//! parameters then minimises the distance between the touch reached and the target, in the
-//! simulator itself.
+//! 1. Aim: the DMP goals come from inverse kinematics, within the setup's goal ranges: the tip
+//!    1 cm below the table top under the aim point, the hand vertical, seeded from a grid of such
+//!    goals solved once (so that every aim lands on the same branch of the redundant arm). The
+//!    table stops the arm where its path crosses the top, long before the goal, so the touch
+//!    misses the aim; the aim is corrected by the miss (quasi-Newton steps, Broyden's update of
+//!    d touch / d aim) until the touch is within 1 mm of the target.
+//! 2. Lift: every DMP starts towards its goal, so from a rest on the table (every primitive after
+//!    a touch) a straight path in joint space would cross the top again at once. The forcing
+//!    weights give each joint its own timing: +1 (early) for joints whose travel raises the tip,
+//!    -1 (late) for those that lower it, so that the tip lifts first. Where that first-order rule
+//!    fails, every sign pattern of the weights is tried and the best few are aimed again.
+//! 3. Polish: a seeded (1+1) evolution strategy over all the normalised parameters, in the
+//!    simulator itself, from the best primitive found.
+//!
+//! Each simulated primitive costs 3 to 14 us (a touch ends it early); a touch takes 5 to 300.
 
 use crate::ik::{Ik, IkTarget};
 use common::embodiment::{Embodiment, PrimitiveEnd, YumiArm};
@@ -238,7 +244,7 @@ impl<'a> TouchPlanner<'a> {
                 for (j, (k, axis)) in self.axes.iter().enumerate() {
                     let f = &frames[*k];
                     let dz = (f.rot * axis).cross(&(tip - f.pos)).z * (sol.q[j] - state[j]);
-                    if dz.abs() > 1e-4 {
+                    if dz.abs() > 1e-4 && *lift != 0.0 {
                         params[2 * j] = lift * dz.signum();
                     }
                 }
