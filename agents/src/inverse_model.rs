@@ -49,8 +49,11 @@ fn solve(memory: &Memory, space: Space, goal: &[f64], k: usize, depth: usize) ->
     } else {
         None
     };
+    // Ties go to the procedure: carrying out a procedure stores both its record and the action
+    // it became, with the same outcome and length; the procedure is the more general of the two
+    // (it adapts to nearby goals by solving its subgoals again).
     if let Some(p) = proc_ {
-        if act.is_none_or(|a| p.perf < a.perf) {
+        if act.is_none_or(|a| p.perf <= a.perf) {
             let rec = memory.procedure(p.id);
             let [s1, s2] = rec.procedure.spaces;
             let [g1, g2] = &rec.procedure.subgoals;
@@ -62,7 +65,7 @@ fn solve(memory: &Memory, space: Space, goal: &[f64], k: usize, depth: usize) ->
                 // subgoals' plans may be shorter or longer than when it was recorded).
                 let action = a1.action.concat(&a2.action);
                 let perf = p.distance * memory.gamma().powi(action.len() as i32);
-                if act.is_none_or(|a| perf < a.perf) {
+                if act.is_none_or(|a| perf <= a.perf) {
                     return Some(Plan {
                         action,
                         route: Route::Procedure(s1, s2),

@@ -1,0 +1,51 @@
+//! The paper's robust findings at a small scale, with fixed seeds (DESIGN.md section 4). Only what
+//! held for every seed tried: 10 of 10 runs of configs/experiments/paper-simulation.toml at 8,000
+//! iterations (see README, "What it shows").
+
+use agents::algorithm::AlgorithmConfig;
+use agents::run::{self, RunContext, RunSpec};
+use agents::testbench::Testbench;
+use common::{Setup, Space};
+use std::path::Path;
+use std::sync::Arc;
+
+fn error(out: &run::RunOutput, space: Option<Space>) -> f64 {
+    let e = &out.evaluations.last().unwrap().1;
+    match space {
+        None => e.all,
+        Some(s) => e.per_space.iter().find(|p| p.0 == s).map(|p| p.1).unwrap(),
+    }
+}
+
+#[test]
+fn sgim_pb_ends_lowest_and_random_actions_never_reach_the_complex_spaces() {
+    let setup = Setup::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/setups/simulation.toml")).unwrap();
+    let teachers = teachers::build_teachers(&setup).unwrap();
+    let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
+    let ctx = RunContext {
+        setup,
+        teachers,
+        testbench,
+    };
+    for seed in [1, 2] {
+        let go = |name: &str| {
+            let spec = RunSpec {
+                algorithm: AlgorithmConfig::resolve(name).unwrap(),
+                run: 0,
+                iterations: 8000,
+                seed,
+                evaluate_every: 8000,
+                execution_sample: 0,
+            };
+            run::run(&ctx, &spec, None, &mut |_| {}).unwrap()
+        };
+        let (pb, acts, impb, random) = (go("SGIM-PB"), go("SGIM-ACTS"), go("IM-PB"), go("RandomAction"));
+        for s in [Space::Omega3, Space::Omega4] {
+            assert_eq!(error(&random, Some(s)), 5.0, "seed {seed}: random actions never reach {s}");
+            assert!(error(&pb, Some(s)) < error(&acts, Some(s)), "seed {seed}: SGIM-PB beats SGIM-ACTS on {s}");
+        }
+        assert!(error(&pb, None) < error(&acts, None), "seed {seed}: SGIM-PB ends below SGIM-ACTS");
+        assert!(error(&pb, None) < error(&impb, None), "seed {seed}: SGIM-PB ends below IM-PB");
+        assert!(error(&pb, None) < error(&random, None), "seed {seed}: SGIM-PB ends below RandomAction");
+    }
+}
