@@ -19,7 +19,9 @@ fn error(out: &run::RunOutput, space: Option<Space>) -> f64 {
 
 #[test]
 fn sgim_pb_ends_lowest_and_random_actions_never_reach_the_complex_spaces() {
-    let setup = Setup::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/setups/simulation.toml")).unwrap();
+    let setup =
+        Setup::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/setups/simulation.toml"))
+            .unwrap();
     let teachers = teachers::build_teachers(&setup).unwrap();
     let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
     let ctx = RunContext {
@@ -39,13 +41,34 @@ fn sgim_pb_ends_lowest_and_random_actions_never_reach_the_complex_spaces() {
             };
             run::run(&ctx, &spec, None, &mut |_| {}).unwrap()
         };
-        let (pb, acts, impb, random) = (go("SGIM-PB"), go("SGIM-ACTS"), go("IM-PB"), go("RandomAction"));
+        let (pb, acts, impb, random) = (
+            go("SGIM-PB"),
+            go("SGIM-ACTS"),
+            go("IM-PB"),
+            go("RandomAction"),
+        );
         for s in [Space::Omega3, Space::Omega4] {
-            assert_eq!(error(&random, Some(s)), 5.0, "seed {seed}: random actions never reach {s}");
-            assert!(error(&pb, Some(s)) < error(&acts, Some(s)), "seed {seed}: SGIM-PB beats SGIM-ACTS on {s}");
+            assert_eq!(
+                error(&random, Some(s)),
+                5.0,
+                "seed {seed}: random actions never reach {s}"
+            );
+            assert!(
+                error(&pb, Some(s)) < error(&acts, Some(s)),
+                "seed {seed}: SGIM-PB beats SGIM-ACTS on {s}"
+            );
         }
-        assert!(error(&pb, None) < error(&acts, None), "seed {seed}: SGIM-PB ends below SGIM-ACTS");
-        assert!(error(&pb, None) < error(&impb, None), "seed {seed}: SGIM-PB ends below IM-PB");
-        assert!(error(&pb, None) < error(&random, None), "seed {seed}: SGIM-PB ends below RandomAction");
+        assert!(
+            error(&pb, None) < error(&acts, None),
+            "seed {seed}: SGIM-PB ends below SGIM-ACTS"
+        );
+        assert!(
+            error(&pb, None) < error(&impb, None),
+            "seed {seed}: SGIM-PB ends below IM-PB"
+        );
+        assert!(
+            error(&pb, None) < error(&random, None),
+            "seed {seed}: SGIM-PB ends below RandomAction"
+        );
     }
 }
