@@ -64,7 +64,7 @@ pub enum ExperimentError {
     #[error(transparent)]
     Config(#[from] ConfigError),
     #[error(transparent)]
-    Teachers(#[from] teachers::TeacherError),
+    Teachers(#[from] teachers::BuildError),
     #[error(transparent)]
     Testbench(#[from] TestbenchError),
     #[error(transparent)]

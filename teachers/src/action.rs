@@ -18,7 +18,7 @@
 //! `demonstrate(space, goal)` answers with the demo whose outcome in `space` is nearest to the
 //! goal (normalised distance).
 
-use crate::error::TeacherError;
+use crate::error::BuildError;
 use crate::ik::ReachMap;
 use crate::placement::Placements;
 use crate::primitive::TouchPlanner;
@@ -188,11 +188,11 @@ pub fn teacher_seed(spec: &TeacherSpec) -> u64 {
 }
 
 /// Parses a spec's domains, naming the teacher on error.
-pub(crate) fn parse_domains(spec: &TeacherSpec) -> Result<Vec<Space>, TeacherError> {
+pub(crate) fn parse_domains(spec: &TeacherSpec) -> Result<Vec<Space>, BuildError> {
     spec.domains
         .iter()
         .map(|d| {
-            Space::parse(d).ok_or_else(|| TeacherError::UnknownDomain {
+            Space::parse(d).ok_or_else(|| BuildError::UnknownDomain {
                 teacher: spec.name.clone(),
                 name: d.clone(),
             })
@@ -213,19 +213,19 @@ pub struct ActionSpec {
 }
 
 impl ActionSpec {
-    pub fn check(world: &World, spec: &TeacherSpec) -> Result<ActionSpec, TeacherError> {
+    pub fn check(world: &World, spec: &TeacherSpec) -> Result<ActionSpec, BuildError> {
         let name = &spec.name;
         let domains = parse_domains(spec)?;
-        let task = Task::for_domains(&domains).ok_or_else(|| TeacherError::UnsupportedDomain {
+        let task = Task::for_domains(&domains).ok_or_else(|| BuildError::UnsupportedDomain {
             teacher: name.clone(),
             kind: "action",
             space: Space::Omega5,
         })?;
-        let wanted = spec.demos.ok_or_else(|| TeacherError::MissingDemos {
+        let wanted = spec.demos.ok_or_else(|| BuildError::MissingDemos {
             teacher: name.clone(),
         })?;
         if world.embodiment().as_yumi().is_none() {
-            return Err(TeacherError::NeedsYumi {
+            return Err(BuildError::NeedsYumi {
                 teacher: name.clone(),
             });
         }
@@ -235,7 +235,7 @@ impl ActionSpec {
                 .copied()
                 .find(|s| *s != Space::Omega0)
                 .unwrap_or(Space::Omega1);
-            return Err(TeacherError::NoObjects {
+            return Err(BuildError::NoObjects {
                 teacher: name.clone(),
                 space,
             });
@@ -243,7 +243,7 @@ impl ActionSpec {
         let primitives = spec.primitives.unwrap_or(task.primitives());
         if primitives < task.primitives() {
             let space = *domains.iter().max().unwrap_or(&Space::Omega0);
-            return Err(TeacherError::TooFewPrimitives {
+            return Err(BuildError::TooFewPrimitives {
                 teacher: name.clone(),
                 space,
                 primitives,
@@ -280,12 +280,12 @@ pub struct ActionTeacher {
 impl ActionTeacher {
     /// Builds the teacher of `spec` for `world` (computing its own reach map and planner: use
     /// [`ActionTeacher::build_in`] to share them between teachers).
-    pub fn build(world: &World, spec: &TeacherSpec) -> Result<ActionTeacher, TeacherError> {
+    pub fn build(world: &World, spec: &TeacherSpec) -> Result<ActionTeacher, BuildError> {
         ActionTeacher::build_in(&Workspace::new(world), spec)
     }
 
     /// Builds the teacher of `spec` with a shared workspace.
-    pub fn build_in(ws: &Workspace<'_>, spec: &TeacherSpec) -> Result<ActionTeacher, TeacherError> {
+    pub fn build_in(ws: &Workspace<'_>, spec: &TeacherSpec) -> Result<ActionTeacher, BuildError> {
         let world = ws.world;
         let ActionSpec {
             domains,
@@ -294,7 +294,7 @@ impl ActionTeacher {
             primitives,
         } = ActionSpec::check(world, spec)?;
         let name = spec.name.clone();
-        let planner = ws.planner.clone().ok_or_else(|| TeacherError::NeedsYumi {
+        let planner = ws.planner.clone().ok_or_else(|| BuildError::NeedsYumi {
             teacher: name.clone(),
         })?;
         let seed = teacher_seed(spec);
@@ -346,7 +346,7 @@ impl ActionTeacher {
             }
         }
         if demos.len() < wanted {
-            return Err(TeacherError::NotEnoughDemos {
+            return Err(BuildError::NotEnoughDemos {
                 teacher: name,
                 built: demos.len(),
                 wanted,
@@ -502,7 +502,7 @@ struct DemoBuilder<'a, 'w> {
 
 impl DemoBuilder<'_, '_> {
     /// The demo of a plan, or `None` when a touch misses or the world cancels the action.
-    fn build(&mut self, plan: &Plan, rng: &mut Rng) -> Result<Option<ActionDemo>, TeacherError> {
+    fn build(&mut self, plan: &Plan, rng: &mut Rng) -> Result<Option<ActionDemo>, BuildError> {
         let pick_tolerance = self.world.table().object_radius / 2.0;
         let mut state = common::embodiment::Embodiment::start_state(self.planner.arm());
         let mut params = Vec::new();
@@ -522,7 +522,7 @@ impl DemoBuilder<'_, '_> {
             params.extend_from_slice(&tp.params);
             state = tp.end_state;
         }
-        let refused = |source| TeacherError::World {
+        let refused = |source| BuildError::World {
             teacher: self.teacher.to_string(),
             source,
         };

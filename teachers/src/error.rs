@@ -8,7 +8,7 @@ use common::{Space, WorldError};
 use thiserror::Error;
 
 #[derive(Debug, Clone, Error, PartialEq)]
-pub enum TeacherError {
+pub enum BuildError {
     #[error("teacher {teacher}: unknown outcome space `{name}`")]
     UnknownDomain { teacher: String, name: String },
     #[error("teacher {teacher}: no {kind} teacher can teach {space}")]

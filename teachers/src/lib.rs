@@ -28,7 +28,7 @@ pub mod procedural;
 pub mod spread;
 
 pub use action::{ActionDemo, ActionTeacher, Workspace};
-pub use error::TeacherError;
+pub use error::BuildError;
 pub use ik::{reachable_table_points, ReachMap};
 pub use procedural::ProceduralTeacher;
 
@@ -63,7 +63,7 @@ impl Built {
 /// Builds every teacher of `setup.config.teachers`, in the file's order (none for a setup
 /// without teachers, such as the planar arm's). Action teachers first share one reach map and
 /// touch planner; procedural teachers with `from` reuse the action teacher it names.
-pub fn build_all(setup: &Setup) -> Result<Teachers, TeacherError> {
+pub fn build_all(setup: &Setup) -> Result<Teachers, BuildError> {
     let specs = &setup.config.teachers;
     if specs.is_empty() {
         return Ok(Teachers::default());
@@ -93,7 +93,7 @@ pub fn build_all(setup: &Setup) -> Result<Teachers, TeacherError> {
                     .iter()
                     .find(|(n, _)| *n == spec.name)
                     .map(|(_, t)| t.clone())
-                    .ok_or_else(|| TeacherError::UnknownSource {
+                    .ok_or_else(|| BuildError::UnknownSource {
                         teacher: spec.name.clone(),
                         from: spec.name.clone(),
                     })?;
@@ -108,7 +108,7 @@ pub fn build_all(setup: &Setup) -> Result<Teachers, TeacherError> {
 }
 
 /// Every teacher of the setup, as the learner uses them.
-pub fn build_teachers(setup: &Setup) -> Result<Vec<Arc<dyn Teacher>>, TeacherError> {
+pub fn build_teachers(setup: &Setup) -> Result<Vec<Arc<dyn Teacher>>, BuildError> {
     Ok(build_all(setup)?
         .all
         .iter()

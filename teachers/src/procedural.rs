@@ -23,7 +23,7 @@
 //! is the rule's answers to N seeded goals.
 
 use crate::action::{parse_domains, teacher_seed, ActionTeacher, Workspace};
-use crate::error::TeacherError;
+use crate::error::BuildError;
 use crate::placement::Placements;
 use common::outcome::Bounds;
 use common::setup::TeacherSpec;
@@ -60,7 +60,7 @@ impl ProceduralTeacher {
         ws: &Workspace<'_>,
         spec: &TeacherSpec,
         action_teachers: &[(&str, &ActionTeacher)],
-    ) -> Result<ProceduralTeacher, TeacherError> {
+    ) -> Result<ProceduralTeacher, BuildError> {
         let name = spec.name.clone();
         let world = ws.world();
         let domains = ProceduralTeacher::check(world, spec)?;
@@ -88,7 +88,7 @@ impl ProceduralTeacher {
                     .iter()
                     .find(|(n, _)| *n == from.as_str())
                     .map(|(_, t)| *t)
-                    .ok_or_else(|| TeacherError::UnknownSource {
+                    .ok_or_else(|| BuildError::UnknownSource {
                         teacher: name.clone(),
                         from: from.clone(),
                     })?;
@@ -96,7 +96,7 @@ impl ProceduralTeacher {
                 for s in &domains {
                     let from_demos = subgoal_demos(source, *s);
                     if from_demos.is_empty() {
-                        return Err(TeacherError::SourceDomain {
+                        return Err(BuildError::SourceDomain {
                             teacher: name.clone(),
                             from: from.clone(),
                             space: *s,
@@ -104,7 +104,7 @@ impl ProceduralTeacher {
                     }
                     let wanted = demos.unwrap_or(from_demos.len());
                     if from_demos.len() < wanted {
-                        return Err(TeacherError::SourceTooSmall {
+                        return Err(BuildError::SourceTooSmall {
                             teacher: name.clone(),
                             from: from.clone(),
                             space: *s,
@@ -131,18 +131,18 @@ impl ProceduralTeacher {
 
     /// Checks a spec for a procedural teacher (cheap: what [`crate::build_all`] does for every
     /// teacher before building any), returning its domains.
-    pub fn check(world: &World, spec: &TeacherSpec) -> Result<Vec<Space>, TeacherError> {
+    pub fn check(world: &World, spec: &TeacherSpec) -> Result<Vec<Space>, BuildError> {
         let domains = parse_domains(spec)?;
         for s in &domains {
             if matches!(s, Space::Omega0 | Space::Omega5) {
-                return Err(TeacherError::UnsupportedDomain {
+                return Err(BuildError::UnsupportedDomain {
                     teacher: spec.name.clone(),
                     kind: "procedural",
                     space: *s,
                 });
             }
             if world.table().objects.len() != 2 {
-                return Err(TeacherError::NoObjects {
+                return Err(BuildError::NoObjects {
                     teacher: spec.name.clone(),
                     space: *s,
                 });

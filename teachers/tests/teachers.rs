@@ -10,7 +10,7 @@ use common::{Setup, Space};
 use rand::Rng;
 use std::path::Path;
 use std::sync::OnceLock;
-use teachers::{Built, TeacherError, Teachers};
+use teachers::{Built, BuildError, Teachers};
 
 fn setup_path(name: &str) -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../configs/setups/{name}.toml"))
@@ -430,7 +430,7 @@ fn bad_specs_are_errors_naming_the_teacher() {
         .err()
         .unwrap();
     assert!(
-        matches!(&e, TeacherError::TooFewPrimitives { teacher, needed: 2, .. } if teacher == "Few"),
+        matches!(&e, BuildError::TooFewPrimitives { teacher, needed: 2, .. } if teacher == "Few"),
         "{e}"
     );
     assert!(e.to_string().contains("Few"));
@@ -441,7 +441,7 @@ fn bad_specs_are_errors_naming_the_teacher() {
         .err()
         .unwrap();
     assert!(
-        matches!(&e, TeacherError::UnsupportedDomain { teacher, space: Space::Omega0, .. } if teacher == "Proc0"),
+        matches!(&e, BuildError::UnsupportedDomain { teacher, space: Space::Omega0, .. } if teacher == "Proc0"),
         "{e}"
     );
 }
