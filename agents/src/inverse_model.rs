@@ -49,11 +49,11 @@ fn solve(memory: &Memory, space: Space, goal: &[f64], k: usize, depth: usize) ->
     } else {
         None
     };
-    // Ties go to the procedure: carrying out a procedure stores both its record and the action
-    // it became, with the same outcome and length; the procedure is the more general of the two
-    // (it adapts to nearby goals by solving its subgoals again).
+    // Ties go to the stored action: carrying out a procedure stores both its record and the
+    // action it became, with the same outcome and length, and the stored action replays exactly
+    // while the procedure's subgoals, solved again by today's memory, may land elsewhere.
     if let Some(p) = proc_ {
-        if act.is_none_or(|a| p.perf <= a.perf) {
+        if act.is_none_or(|a| p.perf < a.perf) {
             let rec = memory.procedure(p.id);
             let [s1, s2] = rec.procedure.spaces;
             let [g1, g2] = &rec.procedure.subgoals;
@@ -64,8 +64,8 @@ fn solve(memory: &Memory, space: Space, goal: &[f64], k: usize, depth: usize) ->
                 // The procedure's perf with the length of the action it becomes now (its
                 // subgoals' plans may be shorter or longer than when it was recorded).
                 let action = a1.action.concat(&a2.action);
-                let perf = p.distance * memory.gamma().powi(action.len() as i32);
-                if act.is_none_or(|a| perf <= a.perf) {
+                let perf = p.distance * memory.gamma().powf(action.len() as f64);
+                if act.is_none_or(|a| perf < a.perf) {
                     return Some(Plan {
                         action,
                         route: Route::Procedure(s1, s2),

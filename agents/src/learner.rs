@@ -511,9 +511,10 @@ impl Learner {
         let goal_after = goal_before.max(competence(goal_reached, d_thres));
 
         self.memory.add_episode(action, &steps);
-        // A procedure that reached nothing can never be found again: not stored.
+        // A procedure that reached nothing can never be found again, and one whose action was
+        // cancelled would be carried out into the same cancellation: neither is stored.
         if let (Some(p), Some(last)) = (procedure, steps.last()) {
-            if !last.is_empty() {
+            if !last.is_empty() && steps.len() == action.len() {
                 self.memory.add_procedure(p.clone(), action.len(), *last);
             }
         }

@@ -2,8 +2,8 @@
 //! the outcomes reached so far, and every procedure it carried out, with what it reached.
 //!
 //! Indexed by one kd-tree per outcome space for actions and one per outcome space for procedures
-//! (the procedure's pair of spaces is kept in its record and filtered after the search), all
-//! incremental. A transferred procedure dataset (SGIM-TL) has indexes of its own: it serves local
+//! (DESIGN.md suggests one per pair of spaces; here the pair is kept in the record and the k
+//! nearest procedures of every pair compete on perf: see docs/learner.md), all incremental. A transferred procedure dataset (SGIM-TL) has indexes of its own: it serves local
 //! exploration of procedures only, never the inverse model's exploitation, interest or evaluation.
 
 use crate::index::{Neighbour, OutcomeIndex};
@@ -16,7 +16,7 @@ use common::{Action, Outcomes, Space};
 #[derive(Debug, Clone, Copy)]
 pub struct Record {
     pub episode: u32,
-    pub len: u16,
+    pub len: u32,
 }
 
 /// A procedure carried out, the length of the action it became, and what that action reached.
@@ -106,7 +106,7 @@ impl Memory {
             prev = *o;
             self.records.push(Record {
                 episode,
-                len: (i + 1) as u16,
+                len: (i + 1) as u32,
             });
         }
     }
@@ -214,7 +214,7 @@ impl Memory {
         }
     }
 
-    fn candidates(&self, found: Vec<Neighbour>, len_of: impl Fn(u32) -> u16) -> Vec<Candidate> {
+    fn candidates(&self, found: Vec<Neighbour>, len_of: impl Fn(u32) -> usize) -> Vec<Candidate> {
         found
             .into_iter()
             .map(|n| {
@@ -222,7 +222,7 @@ impl Memory {
                 Candidate {
                     id: n.item,
                     distance: d,
-                    perf: d * self.gamma.powi(len_of(n.item) as i32),
+                    perf: d * self.gamma.powf(len_of(n.item) as f64),
                     outcome: n.point,
                 }
             })
@@ -232,19 +232,19 @@ impl Memory {
     /// The `k` nearest action records to `goal` in space `s`, with their perf.
     pub fn nearest_actions(&self, s: Space, goal: &[f64], k: usize) -> Vec<Candidate> {
         let found = self.action_index[s.index()].nearest(&self.normalise(s, goal), k);
-        self.candidates(found, |id| self.records[id as usize].len)
+        self.candidates(found, |id| self.records[id as usize].len as usize)
     }
 
     /// The `k` nearest own procedure records to `goal` in space `s`, with their perf.
     pub fn nearest_procedures(&self, s: Space, goal: &[f64], k: usize) -> Vec<Candidate> {
         let found = self.procedure_index[s.index()].nearest(&self.normalise(s, goal), k);
-        self.candidates(found, |id| self.procedures[id as usize].len as u16)
+        self.candidates(found, |id| self.procedures[id as usize].len)
     }
 
     /// The `k` nearest transferred procedure records (SGIM-TL).
     pub fn nearest_transferred(&self, s: Space, goal: &[f64], k: usize) -> Vec<Candidate> {
         let found = self.transferred_index[s.index()].nearest(&self.normalise(s, goal), k);
-        self.candidates(found, |id| self.transferred[id as usize].len as u16)
+        self.candidates(found, |id| self.transferred[id as usize].len)
     }
 }
 

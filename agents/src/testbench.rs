@@ -22,7 +22,7 @@ const DEMO_CLEARANCE: f64 = 0.005;
 pub enum TestbenchError {
     #[error("setup {0}: no point of the table is reachable: no testbench can be made")]
     Unreachable(String),
-    #[error("setup {setup}: could not draw {space} goals clear of the teachers' demos")]
+    #[error("setup {setup}: could not draw {space} goals (reachable objects' places, clear of the teachers' demos)")]
     Crowded { setup: String, space: Space },
 }
 
@@ -69,12 +69,17 @@ impl Testbench {
             ]
         };
         let objects = table.objects.clone();
-        // An object pair that can be reached by moving one object then the other.
-        let pair = |rng: &mut common::Rng, point: &mut dyn FnMut(&mut common::Rng) -> [f64; 2]| loop {
-            let (b, g) = (point(rng), point(rng));
-            if dist(b, g) >= r2 && (dist(b, objects[1]) >= r2 || dist(g, objects[0]) >= r2) {
-                return (b, g);
-            }
+        // An object pair that can be reached by moving one object then the other (`None` when
+        // the reachable part of the table has room for none).
+        let pair = |rng: &mut common::Rng, point: &mut dyn FnMut(&mut common::Rng) -> [f64; 2]| {
+            (0..10_000).find_map(|_| {
+                let (b, g) = (point(rng), point(rng));
+                (dist(b, g) >= r2 && (dist(b, objects[1]) >= r2 || dist(g, objects[0]) >= r2)).then_some((b, g))
+            })
+        };
+        let crowded = |space| TestbenchError::Crowded {
+            setup: setup.name.clone(),
+            space,
         };
         let mut goals = Vec::with_capacity(spec.goals);
         for (i, &space) in spaces.iter().enumerate() {
@@ -85,10 +90,7 @@ impl Testbench {
             while made < n {
                 tries += 1;
                 if tries > 100 * n + 1000 {
-                    return Err(TestbenchError::Crowded {
-                        setup: setup.name.clone(),
-                        space,
-                    });
+                    return Err(crowded(space));
                 }
                 let values: Vec<f64> = match space {
                     Space::Omega0 => point(&mut rng).to_vec(),
@@ -107,15 +109,15 @@ impl Testbench {
                         p.to_vec()
                     }
                     Space::Omega3 => {
-                        let (b, g) = pair(&mut rng, &mut point);
+                        let (b, g) = pair(&mut rng, &mut point).ok_or_else(|| crowded(space))?;
                         vec![b[0], b[1], g[0], g[1]]
                     }
                     Space::Omega4 => {
-                        let (b, g) = pair(&mut rng, &mut point);
+                        let (b, g) = pair(&mut rng, &mut point).ok_or_else(|| crowded(space))?;
                         table.burst_sound(b, g).to_vec()
                     }
                     Space::Omega5 => {
-                        let (b, g) = pair(&mut rng, &mut point);
+                        let (b, g) = pair(&mut rng, &mut point).ok_or_else(|| crowded(space))?;
                         let t = point(&mut rng);
                         let [f, l, bb] = table.burst_sound(b, g);
                         vec![f, l, bb, dist(t, g) / table.diagonal()]

@@ -1,6 +1,6 @@
 //! SGIM-TL's transferred datasets: a run's procedure records as an MCAP file (one JSON message per
-//! procedure on the channel `/procedures`), written by `sgim run --export-procedures` and read by
-//! `--transfer`. The channel's metadata names the setup, its spaces and its table, so that a
+//! procedure on the channel `/procedures`, uncompressed chunks), written by
+//! `sgim run --export-procedures` and read by `--transfer`. The channel's metadata names the setup, its spaces and its table, so that a
 //! dataset from an incompatible setup is refused before any learning starts.
 
 use crate::learner::TransferRecord;
@@ -15,6 +15,11 @@ use thiserror::Error;
 pub const TOPIC: &str = "/procedures";
 /// Bumped whenever the message layout changes.
 pub const FORMAT_VERSION: u32 = 1;
+/// Datasets are written with uncompressed chunks and only those are read: mcap 0.26 reserves a
+/// compressed chunk's inner record lengths before checking them, so a corrupt length field in a
+/// compressed chunk aborts the process for lack of memory (found by fuzzing). Uncompressed chunks
+/// go through its length checks.
+const COMPRESSION: Option<mcap::Compression> = None;
 
 #[derive(Debug, Error)]
 pub enum TransferError {
@@ -77,7 +82,7 @@ pub fn write(
         message: format!("cannot create: {e}"),
     })?;
     let mut w = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
+        .compression(COMPRESSION)
         .create(BufWriter::new(file))
         .map_err(|e| mcap_err(path, e))?;
     let schema = w
@@ -137,6 +142,17 @@ pub fn read(
         file: path.to_path_buf(),
         message: format!("cannot read: {e}"),
     })?;
+    // A first pass over the records, chunks unopened: only uncompressed chunks are read.
+    for rec in mcap::read::LinearReader::new(&bytes).map_err(|e| mcap_err(path, e))? {
+        if let mcap::records::Record::Chunk { header, .. } = rec.map_err(|e| mcap_err(path, e))? {
+            if !header.compression.is_empty() {
+                return Err(mcap_err(
+                    path,
+                    format!("a chunk is compressed ({}): datasets are read uncompressed only", header.compression),
+                ));
+            }
+        }
+    }
     let stream = mcap::MessageStream::new(&bytes).map_err(|e| mcap_err(path, e))?;
     let mut out = Vec::new();
     let mut checked_channel = false;
@@ -219,8 +235,8 @@ fn check(
     for (k, (s, g)) in m.spaces.iter().zip(&m.subgoals).enumerate() {
         values_ok(*s, g, &format!("subgoal {k}"))?;
     }
-    if m.len == 0 {
-        return Err(bad("a procedure's action has at least one primitive".into()));
+    if m.len == 0 || m.len > u32::MAX as usize {
+        return Err(bad(format!("a procedure's action has 1 to {} primitives, not {}", u32::MAX, m.len)));
     }
     let mut outcomes = Outcomes::default();
     for (s, v) in &m.outcomes {
