@@ -14,7 +14,7 @@
 //! and for the hand's axis z_tip, d z_tip = (a_i x z_tip) dq_i.
 
 use common::embodiment::{Embodiment, PlanarArm, YumiArm};
-use common::robot::kinematics::{Chain, Frame, JointKind};
+use common::robot::kinematics::{Chain, Frame};
 use common::World;
 use nalgebra::{Matrix3, Vector3};
 use thiserror::Error;
@@ -140,15 +140,7 @@ impl<'a> Ik<'a> {
     }
 
     fn build(chain: &'a Chain, lower: Vec<f64>, upper: Vec<f64>) -> Ik<'a> {
-        let movable = chain
-            .joints()
-            .iter()
-            .enumerate()
-            .filter_map(|(k, j)| match &j.kind {
-                JointKind::Revolute { axis, .. } => Some((k, axis.into_inner())),
-                JointKind::Fixed => None,
-            })
-            .collect();
+        let movable = chain.movable_axes();
         Ik {
             chain,
             lower,

@@ -19,7 +19,6 @@
 
 use crate::ik::{Ik, IkTarget};
 use common::embodiment::{Embodiment, PrimitiveEnd, YumiArm};
-use common::robot::kinematics::JointKind;
 use common::Rng;
 use nalgebra::{Matrix2, Vector2, Vector3};
 use rand_distr::{Distribution, StandardNormal};
@@ -114,16 +113,7 @@ impl<'a> TouchPlanner<'a> {
         // The goal ranges are validated intervals within the URDF limits at load.
         let ik = Ik::with_bounds(arm.chain(), &pm.goal_low, &pm.goal_high)
             .unwrap_or_else(|_| Ik::new(arm.chain()));
-        let axes = arm
-            .chain()
-            .joints()
-            .iter()
-            .enumerate()
-            .filter_map(|(k, j)| match &j.kind {
-                JointKind::Revolute { axis, .. } => Some((k, axis.into_inner())),
-                JointKind::Fixed => None,
-            })
-            .collect();
+        let axes = arm.chain().movable_axes();
         let options = TouchOptions::default();
         let grid_step = 0.02;
         let table = arm.table();

@@ -143,6 +143,19 @@ impl Chain {
             .filter(|j| matches!(j.kind, JointKind::Revolute { .. }))
     }
 
+    /// The movable joints as (index in [`Chain::joints`], axis in their own frame), chain order:
+    /// what a Jacobian needs.
+    pub fn movable_axes(&self) -> Vec<(usize, Vector3<f64>)> {
+        self.joints
+            .iter()
+            .enumerate()
+            .filter_map(|(k, j)| match &j.kind {
+                JointKind::Revolute { axis, .. } => Some((k, axis.into_inner())),
+                JointKind::Fixed => None,
+            })
+            .collect()
+    }
+
     /// Index in [`Chain::joints`] of the joint whose child is `link`; `None` for the base.
     pub fn link_index(&self, link: &str) -> Option<usize> {
         self.joints.iter().position(|j| j.child_link == link)
