@@ -1,63 +1,11 @@
 //! `sgim run`, `sgim experiment` and `sgim teachers`: their outputs, their determinism, and their
 //! refusals of bad input before any learning starts.
 
+mod support;
+
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn sgim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sgim"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("sgim runs")
-}
-
-fn ok(out: &Output) {
-    assert!(
-        out.status.success(),
-        "stderr: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
-fn refused(args: &[&str], needles: &[&str]) {
-    let out = sgim(args);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "{args:?} should fail");
-    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
-    for n in needles {
-        assert!(
-            err.contains(n),
-            "{args:?}: stderr should mention {n:?}: {err}"
-        );
-    }
-}
-
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Scratch {
-        let d =
-            std::env::temp_dir().join(format!("sgim-cli-learner-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        Scratch(d)
-    }
-    fn path(&self, p: &str) -> String {
-        self.0.join(p).to_string_lossy().into_owned()
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
+use std::path::Path;
+use support::{ok, refused, root, sgim, Scratch};
 
 fn read(p: &str) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{p}: {e}"))

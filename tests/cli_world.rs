@@ -1,54 +1,14 @@
 //! The `sgim fk` and `sgim world` commands, and their refusals of bad input.
 
+mod support;
+
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn sgim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sgim"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("sgim runs")
-}
+use std::process::Output;
+use support::{refused, root, sgim, Scratch};
 
 fn ok_json(out: Output) -> Value {
-    assert!(
-        out.status.success(),
-        "stderr: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    support::ok(&out);
     serde_json::from_slice(&out.stdout).expect("JSON on stdout")
-}
-
-/// Runs a command that must fail cleanly: non-zero exit, no panic, and every `needle` in stderr.
-fn refused(args: &[&str], needles: &[&str]) {
-    let out = sgim(args);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "{args:?} should fail");
-    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
-    for n in needles {
-        assert!(
-            err.contains(n),
-            "{args:?}: stderr should mention {n:?}: {err}"
-        );
-    }
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("sgim-cli-world-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> String {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p.to_string_lossy().into_owned()
 }
 
 #[test]
@@ -80,10 +40,9 @@ fn fk_prints_the_tip_in_the_body_frame() {
 
 #[test]
 fn world_prints_one_step_per_primitive() {
-    let dir = scratch("steps");
+    let dir = Scratch::new("steps");
     let prim = vec!["0.0"; 14].join(",");
-    let action = write(
-        &dir,
+    let action = dir.write(
         "a.json",
         &format!("{{\"primitives\": [[{prim}], [{prim}]]}}"),
     );
@@ -106,10 +65,9 @@ fn world_prints_one_step_per_primitive() {
 
 #[test]
 fn bad_urdfs_are_refused_with_the_file_and_the_link() {
-    let dir = scratch("urdf");
+    let dir = Scratch::new("urdf");
     let text = std::fs::read_to_string(root().join("configs/robots/yumi.urdf")).unwrap();
-    let missing = write(
-        &dir,
+    let missing = dir.write(
         "missing.urdf",
         &text.replace("<link name=\"yumi_link_4_r\"/>", ""),
     );
@@ -141,8 +99,7 @@ fn bad_urdfs_are_refused_with_the_file_and_the_link() {
         ],
         &["no serial chain", "yumi_link_1_l"],
     );
-    let nolimit = write(
-        &dir,
+    let nolimit = dir.write(
         "nolimit.urdf",
         &text.replacen(
             "<limit lower=\"-2.94088\" upper=\"2.94088\" effort=\"300\" velocity=\"3.141593\"/>",
@@ -178,12 +135,12 @@ fn bad_urdfs_are_refused_with_the_file_and_the_link() {
 
 #[test]
 fn bad_setups_are_refused_with_the_file_and_the_field() {
-    let dir = scratch("setup");
+    let dir = Scratch::new("setup");
     let text = std::fs::read_to_string(root().join("configs/setups/simulation.toml")).unwrap();
     let urdf = root().join("configs/robots/yumi.urdf");
     let text = text.replace("../robots/yumi.urdf", urdf.to_str().unwrap());
     let prim = vec!["0.0"; 14].join(",");
-    let action = write(&dir, "a.json", &format!("{{\"primitives\": [[{prim}]]}}"));
+    let action = dir.write("a.json", &format!("{{\"primitives\": [[{prim}]]}}"));
     let cases = [
         (
             "unknown.toml",
@@ -217,14 +174,14 @@ fn bad_setups_are_refused_with_the_file_and_the_field() {
         ),
     ];
     for (name, body, needles) in cases {
-        let setup = write(&dir, name, &body);
+        let setup = dir.write(name, &body);
         refused(&["world", "--setup", &setup, "--action", &action], &needles);
     }
 }
 
 #[test]
 fn bad_actions_are_refused_with_the_primitive() {
-    let dir = scratch("action");
+    let dir = Scratch::new("action");
     let prim = vec!["0.0"; 14].join(",");
     let short = vec!["0.0"; 13].join(",");
     let cases = [
@@ -256,7 +213,7 @@ fn bad_actions_are_refused_with_the_primitive() {
         ("garbage.json", "{\"prim".to_string(), vec!["garbage.json"]),
     ];
     for (name, body, needles) in cases {
-        let action = write(&dir, name, &body);
+        let action = dir.write(name, &body);
         refused(
             &[
                 "world",

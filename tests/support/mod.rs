@@ -1,0 +1,70 @@
+//! What the CLI tests share: running `sgim`, checking refusals, scratch folders.
+#![allow(dead_code)] // each test binary uses its own part
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Runs `sgim` from the repository's root.
+pub fn sgim(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sgim"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("sgim runs")
+}
+
+/// Asserts success, showing stderr otherwise.
+pub fn ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Runs a command that must fail cleanly: non-zero exit, no panic, and every needle in stderr.
+pub fn refused(args: &[&str], needles: &[&str]) {
+    let out = sgim(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{args:?} should fail");
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    for n in needles {
+        assert!(
+            err.contains(n),
+            "{args:?}: stderr should mention {n:?}: {err}"
+        );
+    }
+}
+
+/// A scratch folder removed when dropped.
+pub struct Scratch(pub PathBuf);
+
+impl Scratch {
+    pub fn new(name: &str) -> Scratch {
+        let d = std::env::temp_dir().join(format!("sgim-test-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        Scratch(d)
+    }
+
+    pub fn path(&self, p: &str) -> String {
+        self.0.join(p).to_string_lossy().into_owned()
+    }
+
+    /// Writes `text` into file `name` of the folder and returns its path.
+    pub fn write(&self, name: &str, text: &str) -> String {
+        let p = self.path(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
