@@ -13,6 +13,7 @@
 //! - [`world`]: an embodiment and a table together; executes whole actions from the reset state.
 //! - [`teacher`]: what a teacher is to a learner: the [`teacher::Teacher`] trait and demonstrations.
 //! - [`setup`]: setup files (configs/setups/*.toml), validated at load, that build a world.
+//! - [`wire`]: the fleet's messages, their bincode frames and key expressions.
 //! - [`config`]: loading TOML files with errors that name the file and the field.
 //!
 //! Nothing here does I/O in an inner loop: files are read once when a setup is loaded.
@@ -30,6 +31,7 @@ pub mod robot;
 pub mod setup;
 pub mod table;
 pub mod teacher;
+pub mod wire;
 pub mod world;
 
 pub use action::Action;

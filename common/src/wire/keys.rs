@@ -1,0 +1,82 @@
+//! Every key expression of the fleet, built in one place (docs/protocol.md, "Key expressions").
+
+use thiserror::Error;
+
+/// The root of every key.
+pub const ROOT: &str = "sgim";
+
+#[derive(Debug, Error, Clone, PartialEq)]
+#[error("`{0}` is not a valid fleet name: 1 to 64 of A-Z a-z 0-9 _ - .")]
+pub struct NameError(pub String);
+
+/// A learner's or a teacher's name, as it appears in keys.
+pub fn check_name(name: &str) -> Result<&str, NameError> {
+    let ok = !name.is_empty()
+        && name.len() <= 64
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'));
+    if ok {
+        Ok(name)
+    } else {
+        Err(NameError(name.to_string()))
+    }
+}
+
+/// Liveliness token a teacher holds while it serves: `sgim/teachers/NAME`.
+pub fn teacher_token(name: &str) -> Result<String, NameError> {
+    Ok(format!("{ROOT}/teachers/{}", check_name(name)?))
+}
+
+/// What the broker watches to keep its registry: every teacher's token.
+pub fn teacher_tokens() -> String {
+    format!("{ROOT}/teachers/*")
+}
+
+/// A teacher's demonstration queryable: `sgim/teachers/NAME/demo`.
+pub fn teacher_demo(name: &str) -> Result<String, NameError> {
+    Ok(format!("{ROOT}/teachers/{}/demo", check_name(name)?))
+}
+
+/// A teacher's announcement (its TeacherAnnouncement, queryable): `sgim/teachers/NAME/info`.
+pub fn teacher_info(name: &str) -> Result<String, NameError> {
+    Ok(format!("{ROOT}/teachers/{}/info", check_name(name)?))
+}
+
+/// The broker's routing queryable for demonstration requests.
+pub fn broker_demo() -> String {
+    format!("{ROOT}/broker/demo")
+}
+
+/// Where a learner publishes its procedure records: `sgim/datasets/LEARNER/records`.
+pub fn dataset_records(learner: &str) -> Result<String, NameError> {
+    Ok(format!("{ROOT}/datasets/{}/records", check_name(learner)?))
+}
+
+/// Every learner's records, for the broker's subscriber.
+pub fn all_dataset_records() -> String {
+    format!("{ROOT}/datasets/*/records")
+}
+
+/// The broker's dataset queryable (batch transfer at a learner's start, live queries):
+/// `sgim/broker/datasets/LEARNER`.
+pub fn dataset_query(learner: &str) -> Result<String, NameError> {
+    Ok(format!("{ROOT}/broker/datasets/{}", check_name(learner)?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_cannot_escape_their_key() {
+        assert_eq!(
+            teacher_demo("ActionTeacher0").unwrap(),
+            "sgim/teachers/ActionTeacher0/demo"
+        );
+        for bad in ["", "a/b", "*", "**", "a b", "$x", "é"] {
+            assert!(teacher_demo(bad).is_err(), "{bad:?}");
+        }
+        assert!(check_name(&"x".repeat(65)).is_err());
+    }
+}
