@@ -31,6 +31,8 @@ enum Command {
     Run(commands::run::Args),
     /// An experiment: algorithms x runs in parallel, ending with a table of final errors.
     Experiment(commands::experiment::Args),
+    /// Records one action as MCAP, with its 3D replay for Foxglove (YuMi setups).
+    Record(commands::record::Args),
 }
 
 fn main() -> ExitCode {
@@ -42,6 +44,7 @@ fn main() -> ExitCode {
         Command::Teachers(a) => commands::teachers::run(a),
         Command::Run(a) => commands::run::run(a),
         Command::Experiment(a) => commands::experiment::run(a),
+        Command::Record(a) => commands::record::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,10 +1,12 @@
 //! Experiments (configs/experiments/*.toml): algorithms x runs of one setup, run in parallel on the
 //! available cores, each run single-threaded and seeded (run r of every algorithm has seed
-//! `seed + r`), optionally with a transfer source run whose procedures feed SGIM-TL.
+//! `seed + r`), optionally with a transfer source run whose procedures feed SGIM-TL. Each run is
+//! recorded in its folder (runs/ALG-R/run.mcap) unless the file's `[record]` says otherwise.
 
 use crate::algorithm::AlgorithmConfig;
 use crate::evaluation::Errors;
 use crate::learner::{LearnerError, TransferRecord};
+use crate::record::{RecordConfig, RecordError, Recorder};
 use crate::run::{self, RunContext, RunOutput, RunSpec};
 use crate::testbench::{Testbench, TestbenchError};
 use common::{config, ConfigError, Setup, Space};
@@ -35,6 +37,9 @@ pub struct ExperimentFile {
     /// Where SGIM-TL's transferred dataset comes from.
     #[serde(default)]
     pub transfer: Option<TransferSource>,
+    /// Each run's record (run.mcap in its folder): on by default.
+    #[serde(default)]
+    pub record: RecordConfig,
 }
 
 fn default_sample() -> usize {
@@ -75,6 +80,13 @@ pub enum ExperimentError {
         run: usize,
         #[source]
         source: LearnerError,
+    },
+    #[error("{algorithm} run {run}: {source}")]
+    Record {
+        algorithm: String,
+        run: usize,
+        #[source]
+        source: RecordError,
     },
     #[error("{dir}: cannot write the results: {source}")]
     Write {
@@ -129,6 +141,49 @@ fn stat(v: &[f64]) -> Stat {
 
 /// Final errors per algorithm, per space ("all" first).
 pub type FinalTable = Vec<(String, Vec<(String, Stat)>)>;
+
+/// One run, recorded into `dir`/run.mcap when the experiment records.
+fn one_run(
+    ctx: &RunContext,
+    spec: &RunSpec,
+    transfer: Option<&[TransferRecord]>,
+    progress: &mut dyn FnMut(usize),
+    record: &RecordConfig,
+    dir: &Path,
+) -> Result<RunOutput, ExperimentError> {
+    let run_err = |source| ExperimentError::Run {
+        algorithm: spec.algorithm.name.clone(),
+        run: spec.run,
+        source,
+    };
+    if !record.enabled {
+        return run::run(ctx, spec, transfer, progress).map_err(run_err);
+    }
+    let rec_err = |source| ExperimentError::Record {
+        algorithm: spec.algorithm.name.clone(),
+        run: spec.run,
+        source,
+    };
+    std::fs::create_dir_all(dir).map_err(|source| ExperimentError::Write {
+        dir: dir.to_path_buf(),
+        source,
+    })?;
+    let mut recorder = Recorder::create(
+        &dir.join("run.mcap"),
+        ctx.setup.world(),
+        &run::record_meta(ctx, spec),
+        record,
+    )
+    .map_err(rec_err)?;
+    let out = run::run_recorded(ctx, spec, transfer, progress, &mut recorder).map_err(run_err)?;
+    recorder.finish().map_err(rec_err)?;
+    Ok(out)
+}
+
+/// A run's folder in an experiment.
+pub fn run_dir(out: &Path, algorithm: &str, run: usize) -> PathBuf {
+    out.join("runs").join(format!("{algorithm}-{run}"))
+}
 
 impl Experiment {
     pub fn load(path: &Path) -> Result<Experiment, ExperimentError> {
@@ -288,15 +343,16 @@ impl Experiment {
                     &format!("source {} ({})", spec.algorithm.name, setup.name),
                     spec.iterations,
                 );
-                let o = run::run(&src_ctx, spec, None, &mut |d| progress.update(job, d)).map_err(
-                    |source| ExperimentError::Run {
-                        algorithm: spec.algorithm.name.clone(),
-                        run: 0,
-                        source,
-                    },
+                let dir = out.join("transfer-source");
+                let o = one_run(
+                    &src_ctx,
+                    spec,
+                    None,
+                    &mut |d| progress.update(job, d),
+                    &c.record,
+                    &dir,
                 )?;
                 progress.finish(job);
-                let dir = out.join("transfer-source");
                 run::write_outputs(&dir, std::slice::from_ref(&o)).map_err(write_err)?;
                 let file = dir.join("procedures.mcap");
                 crate::transfer::write(&file, &setup.name, setup.world(), &o.procedures)?;
@@ -330,12 +386,14 @@ impl Experiment {
                     } else {
                         None
                     };
-                    let r = run::run(&ctx, spec, tr, &mut |d| progress.update(j, d)).map_err(
-                        |source| ExperimentError::Run {
-                            algorithm: spec.algorithm.name.clone(),
-                            run: spec.run,
-                            source,
-                        },
+                    let dir = run_dir(out, &spec.algorithm.name, spec.run);
+                    let r = one_run(
+                        &ctx,
+                        spec,
+                        tr,
+                        &mut |d| progress.update(j, d),
+                        &c.record,
+                        &dir,
                     );
                     progress.finish(j);
                     let failed = r.is_err();
@@ -357,7 +415,7 @@ impl Experiment {
             outputs.push(r?);
         }
         for o in &outputs {
-            let dir = out.join("runs").join(format!("{}-{}", o.algorithm, o.run));
+            let dir = run_dir(out, &o.algorithm, o.run);
             run::write_outputs(&dir, std::slice::from_ref(o)).map_err(write_err)?;
             let text = serde_json::to_string_pretty(&run::summary(o)).unwrap_or_default();
             std::fs::write(dir.join("summary.json"), text).map_err(write_err)?;

@@ -14,6 +14,7 @@
 //! - [`testbench`] and [`evaluation`]: the goals and the errors (coverage and execution modes).
 //! - [`transfer`]: SGIM-TL's procedure datasets as MCAP files.
 //! - [`run`] and [`experiment`]: a run's outputs (CSV, JSON) and experiments of many runs.
+//! - [`record`]: a run recorded as MCAP (episodes, evaluations, interest map, teachers, 3D replay).
 
 pub mod algorithm;
 pub mod competence;
@@ -24,6 +25,7 @@ pub mod interest_map;
 pub mod inverse_model;
 pub mod learner;
 pub mod memory;
+pub mod record;
 pub mod run;
 pub mod strategy;
 pub mod testbench;

@@ -1,10 +1,12 @@
 //! One run: a learner of one algorithm in one setup for N iterations, evaluated every E, and its
 //! outputs (evaluation.csv, execution.csv, choices.csv, hierarchy.csv, action_sizes.csv,
-//! summary.json). The same rows concatenate into an experiment's files.
+//! summary.json, and with a [`Recorder`] run.mcap). The same rows concatenate into an
+//! experiment's files.
 
 use crate::algorithm::AlgorithmConfig;
 use crate::evaluation::{self, Errors};
 use crate::learner::{Learner, LearnerError, TransferRecord};
+use crate::record::{Recorder, RunMeta};
 use crate::testbench::Testbench;
 use common::teacher::Teacher;
 use common::{Setup, Space};
@@ -66,14 +68,57 @@ pub fn run(
     transfer: Option<&[TransferRecord]>,
     progress: &mut dyn FnMut(usize),
 ) -> Result<RunOutput, LearnerError> {
+    run_inner(ctx, spec, transfer, progress, None)
+}
+
+/// [`run`], recording every episode, evaluation, interest-map snapshot and teacher exchange in
+/// `recorder` (which the caller creates and finishes, so that recording errors stay its own).
+pub fn run_recorded(
+    ctx: &RunContext,
+    spec: &RunSpec,
+    transfer: Option<&[TransferRecord]>,
+    progress: &mut dyn FnMut(usize),
+    recorder: &mut Recorder,
+) -> Result<RunOutput, LearnerError> {
+    run_inner(ctx, spec, transfer, progress, Some(recorder))
+}
+
+/// What the record needs to know of a run.
+pub fn record_meta(ctx: &RunContext, spec: &RunSpec) -> RunMeta {
+    RunMeta {
+        setup: ctx.setup.name.clone(),
+        algorithm: spec.algorithm.name.clone(),
+        run: spec.run,
+        seed: spec.seed,
+        iterations: spec.iterations,
+        evaluate_every: spec.evaluate_every,
+    }
+}
+
+fn run_inner(
+    ctx: &RunContext,
+    spec: &RunSpec,
+    transfer: Option<&[TransferRecord]>,
+    progress: &mut dyn FnMut(usize),
+    mut recorder: Option<&mut Recorder>,
+) -> Result<RunOutput, LearnerError> {
     let start = Instant::now();
+    // A recorded run asks its teachers through wrappers that note each exchange; the answers,
+    // and so the run, are the same.
+    let teachers = match recorder.as_deref() {
+        Some(r) => r.teachers(&ctx.teachers),
+        None => ctx.teachers.clone(),
+    };
     let mut learner = Learner::new(
         ctx.setup.world().clone(),
         spec.algorithm.clone(),
-        &ctx.teachers,
+        &teachers,
         transfer,
         spec.seed,
     )?;
+    if let Some(r) = recorder.as_deref_mut() {
+        r.start(&learner);
+    }
     // The evaluation's own generator: evaluating never changes the learning.
     let mut eval_rng = common::seeded_rng(spec.seed ^ 0x5eed_e7a1);
     let sample = ctx.testbench.sample(spec.execution_sample);
@@ -81,14 +126,17 @@ pub fn run(
     let mut executions = Vec::new();
     let mut choices = Vec::with_capacity(spec.iterations);
     let every = spec.evaluate_every.max(1);
-    let mut evaluate = |learner: &Learner, it: usize, rng: &mut common::Rng| {
-        evaluations.push((it, evaluation::coverage(learner, &ctx.testbench.goals)));
-        executions.push((
-            it,
-            evaluation::execution(learner, sample.iter().copied(), rng),
-        ));
-    };
-    evaluate(&learner, 0, &mut eval_rng);
+    let mut evaluate =
+        |learner: &Learner, it: usize, rng: &mut common::Rng, recorder: Option<&mut Recorder>| {
+            let coverage = evaluation::coverage(learner, &ctx.testbench.goals);
+            let execution = evaluation::execution(learner, sample.iter().copied(), rng);
+            if let Some(r) = recorder {
+                r.evaluation(it, &coverage, &execution, learner);
+            }
+            evaluations.push((it, coverage));
+            executions.push((it, execution));
+        };
+    evaluate(&learner, 0, &mut eval_rng, recorder.as_deref_mut());
     for it in 1..=spec.iterations {
         if let Some(report) = learner.step()? {
             choices.push((
@@ -96,9 +144,12 @@ pub fn run(
                 report.space,
                 learner.strategies()[report.strategy].name.clone(),
             ));
+            if let Some(r) = recorder.as_deref_mut() {
+                r.episode(&report);
+            }
         }
         if it % every == 0 || it == spec.iterations {
-            evaluate(&learner, it, &mut eval_rng);
+            evaluate(&learner, it, &mut eval_rng, recorder.as_deref_mut());
         }
         if it % 100 == 0 || it == spec.iterations {
             progress(it);

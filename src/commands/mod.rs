@@ -4,6 +4,7 @@ pub mod experiment;
 pub mod explore;
 pub mod fk;
 pub mod progress;
+pub mod record;
 pub mod run;
 pub mod teachers;
 pub mod world;

@@ -1,4 +1,5 @@
 use agents::algorithm::AlgorithmConfig;
+use agents::record::{RecordConfig, Recorder};
 use agents::run::{self, RunContext, RunSpec};
 use agents::testbench::Testbench;
 use anyhow::{bail, Context, Result};
@@ -33,6 +34,12 @@ pub struct Args {
     /// Goals per space evaluated in execution mode.
     #[arg(long, default_value_t = 50)]
     execution_sample: usize,
+    /// Writes no run.mcap (the record of every episode, evaluation and teacher exchange).
+    #[arg(long)]
+    no_record: bool,
+    /// The record's 3D replay (YuMi setups) for every Nth episode; 0: none.
+    #[arg(long, default_value_t = agents::record::DEFAULT_TRACE_EVERY)]
+    trace_every: usize,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -73,14 +80,45 @@ pub fn run(a: Args) -> Result<()> {
         &format!("{} seed {}", spec.algorithm.name, spec.seed),
         a.iterations,
     );
-    let out = run::run(&ctx, &spec, transfer.as_deref(), &mut |d| {
-        bar.set_position(d as u64)
-    })?;
+    let mut on_progress = |d: usize| bar.set_position(d as u64);
+    let (out, record) = if a.no_record {
+        let out = run::run(&ctx, &spec, transfer.as_deref(), &mut on_progress)?;
+        (out, None)
+    } else {
+        std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+        let config = RecordConfig {
+            enabled: true,
+            trace_every: a.trace_every,
+        };
+        let mut recorder = Recorder::create(
+            &a.out.join("run.mcap"),
+            ctx.setup.world(),
+            &run::record_meta(&ctx, &spec),
+            &config,
+        )?;
+        let out = run::run_recorded(
+            &ctx,
+            &spec,
+            transfer.as_deref(),
+            &mut on_progress,
+            &mut recorder,
+        )?;
+        (out, Some(recorder.finish()?))
+    };
     bar.finish_and_clear();
     run::write_outputs(&a.out, std::slice::from_ref(&out))
         .with_context(|| format!("writing {}", a.out.display()))?;
     let mut summary = run::summary(&out);
     summary["peak_rss_mb"] = serde_json::json!(super::progress::peak_rss_mb());
+    if let Some(r) = &record {
+        summary["record"] = serde_json::json!({
+            "file": r.path,
+            "bytes": r.bytes,
+            "traced_episodes": r.traced_episodes,
+            "writer_cpu_seconds": r.writer_cpu_seconds,
+            "learner_seconds": r.learner_seconds,
+        });
+    }
     std::fs::write(
         a.out.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,

@@ -1,0 +1,516 @@
+//! The learning channels of a run's record: one JSON message type per channel, and the jsonschema
+//! that describes it. Foxglove reads the schema to offer every field to its plot and table panels,
+//! so the layouts stay flat and named (`coverage.all`, `goal_distance`, ...) rather than nested
+//! in arrays of pairs.
+
+use crate::evaluation::Errors;
+use common::teacher::{Demo, Procedure};
+use common::world::Cancel;
+use common::{Action, Episode, Outcomes, Space, World};
+use serde::Serialize;
+use serde_json::{json, Value};
+use std::collections::BTreeMap;
+
+/// Topics of the learning channels.
+pub const EPISODES: &str = "/episodes";
+pub const EVALUATION: &str = "/evaluation";
+pub const INTEREST_MAP: &str = "/interest_map";
+pub const TEACHER_REQUESTS: &str = "/teachers/requests";
+pub const TEACHER_ANSWERS: &str = "/teachers/answers";
+
+/// `v` rounded to five decimals, which JSON writes in at most eight characters.
+pub fn dec5(v: f64) -> f64 {
+    (v * 1e5).round() / 1e5
+}
+
+/// Coordinates (metres, sound parameters, normalised primitive parameters, all of order 1)
+/// written to five decimals: 10 micrometres on the table, 1e-5 of a parameter's range, far
+/// below the learner's exploration noise (0.02). Shorter numbers are most of what keeps the
+/// record within its budget of a run's time (docs/records.md).
+pub struct Dec5<'a>(pub &'a [f64]);
+
+impl Serialize for Dec5<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeSeq;
+        let mut seq = s.serialize_seq(Some(self.0.len()))?;
+        for v in self.0 {
+            seq.serialize_element(&dec5(*v))?;
+        }
+        seq.end()
+    }
+}
+
+/// What a touch did, as one word (`pick:blue`, `place:green`, `touch`, `maintain`).
+pub fn effect_label(e: &common::table::TouchEffect) -> &'static str {
+    use common::table::TouchEffect as E;
+    // The table has no objects or exactly two (validated at load): blue, then green.
+    match e {
+        E::Touch => "touch",
+        E::Pick(0) => "pick:blue",
+        E::Pick(_) => "pick:green",
+        E::Place(0) => "place:blue",
+        E::Place(_) => "place:green",
+        E::Maintain => "maintain",
+    }
+}
+
+/// Why a step was cancelled, as one word (`collision`, `blocked:overlap`, `earlier`).
+pub fn cancel_label(c: &Cancel) -> &'static str {
+    use common::table::Blocked;
+    match c {
+        Cancel::Collision => "collision",
+        Cancel::Blocked(Blocked::OtherObject) => "blocked:other_object",
+        Cancel::Blocked(Blocked::Overlap) => "blocked:overlap",
+        Cancel::Earlier => "earlier",
+    }
+}
+
+/// Every outcome of a step, by space name; serialised in place (the writer allocates nothing
+/// per step: long procedural actions have dozens).
+pub struct OutcomesMsg<'a>(pub &'a Outcomes);
+
+impl Serialize for OutcomesMsg<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(None)?;
+        for (space, o) in self.0.iter() {
+            m.serialize_entry(space.name(), &Dec5(o.as_slice()))?;
+        }
+        m.end()
+    }
+}
+
+/// The outcomes a step reached or changed: those not reached before it, or reached before with
+/// other values (a step's full outcomes are the previous step's updated with these, so that long
+/// procedural actions do not repeat every outcome at every step).
+pub struct NewOutcomesMsg<'a> {
+    pub before: Option<&'a Outcomes>,
+    pub now: &'a Outcomes,
+}
+
+impl Serialize for NewOutcomesMsg<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(None)?;
+        for (space, o) in self.now.iter() {
+            if self.before.and_then(|b| b.get(space)) != Some(o) {
+                m.serialize_entry(space.name(), &Dec5(o.as_slice()))?;
+            }
+        }
+        m.end()
+    }
+}
+
+/// Spaces whose outcome a (completed) step lost: the maintained sound ends when an object
+/// moves again.
+pub struct LostMsg<'a> {
+    pub before: &'a Outcomes,
+    pub now: &'a Outcomes,
+}
+
+impl LostMsg<'_> {
+    fn is_empty(&self) -> bool {
+        self.before.iter().all(|(s, _)| self.now.get(s).is_some())
+    }
+}
+
+impl Serialize for LostMsg<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeSeq;
+        let mut seq = s.serialize_seq(None)?;
+        for (space, _) in self.before.iter() {
+            if self.now.get(space).is_none() {
+                seq.serialize_element(space.name())?;
+            }
+        }
+        seq.end()
+    }
+}
+
+/// One step of an episode (after one primitive). Where the objects lie follows from the
+/// effects and the outcomes (omega1, omega2), and the 3D replay draws them: not repeated here.
+/// Fields that are mostly empty are left out when empty.
+#[derive(Serialize)]
+pub struct StepMsg<'a> {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub touch: Option<Dec5<'a>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub effect: Option<&'static str>,
+    /// Why the step reached nothing; the steps after a cancelled one are cancelled (`earlier`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cancelled: Option<&'static str>,
+    pub new_outcomes: NewOutcomesMsg<'a>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lost_outcomes: Option<LostMsg<'a>>,
+}
+
+/// An episode's steps, serialised in place.
+pub struct StepsMsg<'a>(pub &'a Episode);
+
+impl Serialize for StepsMsg<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeSeq;
+        let empty = Outcomes::default();
+        let mut seq = s.serialize_seq(Some(self.0.steps.len()))?;
+        let mut before: Option<&Outcomes> = None;
+        for st in &self.0.steps {
+            let lost = match (st.cancelled, before) {
+                (None, Some(b)) => Some(LostMsg {
+                    before: b,
+                    now: &st.outcomes,
+                })
+                .filter(|l| !l.is_empty()),
+                _ => None,
+            };
+            seq.serialize_element(&StepMsg {
+                touch: st.touch.as_ref().map(|t| Dec5(t)),
+                effect: st.effect.as_ref().map(effect_label),
+                cancelled: st.cancelled.as_ref().map(cancel_label),
+                new_outcomes: NewOutcomesMsg {
+                    before,
+                    now: if st.cancelled.is_some() {
+                        &empty
+                    } else {
+                        &st.outcomes
+                    },
+                },
+                lost_outcomes: lost,
+            })?;
+            if st.cancelled.is_none() {
+                before = Some(&st.outcomes);
+            }
+        }
+        seq.end()
+    }
+}
+
+/// An action's primitives, serialised in place.
+pub struct PrimitivesMsg<'a>(pub &'a Action);
+
+impl Serialize for PrimitivesMsg<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeSeq;
+        let mut seq = s.serialize_seq(Some(self.0.len()))?;
+        for p in self.0.primitives() {
+            seq.serialize_element(&Dec5(p))?;
+        }
+        seq.end()
+    }
+}
+
+/// One message of `/episodes`.
+#[derive(Serialize)]
+pub struct EpisodeMsg<'a> {
+    pub iteration: usize,
+    /// The goal's space (none for a recorded action that had no goal).
+    pub space: Option<Space>,
+    pub goal: Option<Dec5<'a>>,
+    pub strategy: &'a str,
+    /// `autonomous_action`, `autonomous_procedure`, `action_teacher`, `procedural_teacher` or
+    /// `given` (a recorded action).
+    pub strategy_kind: &'static str,
+    /// The teacher mimicked, if any.
+    pub teacher: Option<&'a str>,
+    /// The teacher whose request failed (the episode then explored alone).
+    pub teacher_failed: Option<&'a str>,
+    /// Number of primitives of the action.
+    pub length: usize,
+    pub primitives: PrimitivesMsg<'a>,
+    pub procedure: Option<&'a Procedure>,
+    pub steps: StepsMsg<'a>,
+    /// What the whole action reached: the last completed step's outcomes.
+    pub outcomes: OutcomesMsg<'a>,
+    /// Nearest normalised distance from the goal to what the episode reached in its space.
+    pub goal_distance: Option<f64>,
+    pub collided: bool,
+}
+
+/// The nearest normalised distance from `goal` to the episode's outcomes in `space`.
+pub fn goal_distance(world: &World, episode: &Episode, space: Space, goal: &[f64]) -> Option<f64> {
+    let b = world.bounds(space);
+    episode
+        .completed()
+        .iter()
+        .filter_map(|s| s.outcomes.get(space))
+        .map(|o| b.distance(o.as_slice(), goal))
+        .fold(None, |m: Option<f64>, d| Some(m.map_or(d, |m| m.min(d))))
+}
+
+/// Errors as a flat object: `{"all": e, "omega0": e0, ...}`.
+pub fn errors_map(e: &Errors) -> BTreeMap<&'static str, f64> {
+    let mut m = BTreeMap::new();
+    m.insert("all", e.all);
+    for (s, v) in &e.per_space {
+        m.insert(s.name(), *v);
+    }
+    m
+}
+
+/// One message of `/evaluation`.
+#[derive(Serialize)]
+pub struct EvaluationMsg {
+    pub iteration: usize,
+    pub coverage: BTreeMap<&'static str, f64>,
+    pub execution: BTreeMap<&'static str, f64>,
+}
+
+/// One region of the interest map, bounds in the space's own units.
+#[derive(Debug, Clone, Serialize)]
+pub struct RegionMsg {
+    pub low: Vec<f32>,
+    pub high: Vec<f32>,
+    pub points: usize,
+    /// Interest per strategy name.
+    pub interest: BTreeMap<String, f32>,
+}
+
+/// One space of the interest map.
+#[derive(Debug, Clone, Serialize)]
+pub struct SpaceMapMsg {
+    pub space: Space,
+    pub region_count: usize,
+    /// Mean over the space's regions of each strategy's interest (what to plot over time).
+    pub mean_interest: BTreeMap<String, f64>,
+    pub regions: Vec<RegionMsg>,
+}
+
+/// One message of `/interest_map`: a snapshot at an evaluation.
+#[derive(Debug, Clone, Serialize)]
+pub struct InterestMapMsg {
+    pub iteration: usize,
+    pub spaces: Vec<SpaceMapMsg>,
+}
+
+/// One message of `/teachers/requests`.
+#[derive(Serialize)]
+pub struct RequestMsg<'a> {
+    pub iteration: usize,
+    pub teacher: &'a str,
+    pub space: Space,
+    pub goal: Dec5<'a>,
+}
+
+/// One message of `/teachers/answers`.
+#[derive(Serialize)]
+pub struct AnswerMsg<'a> {
+    pub iteration: usize,
+    pub teacher: &'a str,
+    pub space: Space,
+    pub ok: bool,
+    pub error: Option<String>,
+    /// `action` or `procedure`.
+    pub kind: Option<&'static str>,
+    /// The outcome the demonstration reaches.
+    pub outcome: Option<Dec5<'a>>,
+    pub primitives: Option<PrimitivesMsg<'a>>,
+    pub procedure: Option<&'a Procedure>,
+}
+
+impl<'a> AnswerMsg<'a> {
+    pub fn new(
+        iteration: usize,
+        teacher: &'a str,
+        space: Space,
+        answer: &'a Result<Demo, String>,
+    ) -> Self {
+        let mut m = AnswerMsg {
+            iteration,
+            teacher,
+            space,
+            ok: answer.is_ok(),
+            error: None,
+            kind: None,
+            outcome: None,
+            primitives: None,
+            procedure: None,
+        };
+        match answer {
+            Ok(Demo::Action {
+                outcome, action, ..
+            }) => {
+                m.kind = Some("action");
+                m.outcome = Some(Dec5(outcome));
+                m.primitives = Some(PrimitivesMsg(action));
+            }
+            Ok(Demo::Procedure {
+                outcome, procedure, ..
+            }) => {
+                m.kind = Some("procedure");
+                m.outcome = Some(Dec5(outcome));
+                m.procedure = Some(procedure);
+            }
+            Err(e) => m.error = Some(e.clone()),
+        }
+        m
+    }
+}
+
+fn numbers() -> Value {
+    json!({"type": "array", "items": {"type": "number"}})
+}
+
+fn nullable(v: Value) -> Value {
+    let mut v = v;
+    if let Some(t) = v.get("type").cloned() {
+        let mut types = match t {
+            Value::Array(a) => a,
+            other => vec![other],
+        };
+        types.push(json!("null"));
+        v["type"] = Value::Array(types);
+    }
+    v
+}
+
+fn procedure_schema() -> Value {
+    nullable(json!({
+        "type": "object",
+        "description": "A procedure: a pair of subgoals in a pair of outcome spaces",
+        "properties": {
+            "spaces": {"type": "array", "items": {"type": "string"}},
+            "subgoals": {"type": "array", "items": numbers()},
+        },
+        "required": ["spaces", "subgoals"],
+    }))
+}
+
+fn errors_schema(what: &str) -> Value {
+    json!({
+        "type": "object",
+        "description": format!("Mean {what} error over every goal (`all`) and per space"),
+        "properties": {"all": {"type": "number"}},
+        "additionalProperties": {"type": "number"},
+        "required": ["all"],
+    })
+}
+
+/// The jsonschema of each learning channel, by topic: (schema name, schema).
+pub fn schema(topic: &str) -> Option<(&'static str, Value)> {
+    let s = match topic {
+        EPISODES => (
+            "sgim.Episode",
+            json!({
+                "title": "sgim.Episode",
+                "description": "One episode: the goal, the strategy, the action and every step's outcomes",
+                "type": "object",
+                "properties": {
+                    "iteration": {"type": "integer"},
+                    "space": {"type": ["string", "null"]},
+                    "goal": nullable(numbers()),
+                    "strategy": {"type": "string"},
+                    "strategy_kind": {"type": "string"},
+                    "teacher": {"type": ["string", "null"]},
+                    "teacher_failed": {"type": ["string", "null"]},
+                    "length": {"type": "integer"},
+                    "primitives": {"type": "array", "items": numbers()},
+                    "procedure": procedure_schema(),
+                    "steps": {"type": "array", "items": {
+                        "type": "object",
+                        "description": "One step per primitive. touch, effect, cancelled and lost_outcomes are absent when there was none. new_outcomes: the outcomes this step reached or changed; the outcomes after a step are those after the step before, updated with its new_outcomes, less its lost_outcomes (a cancelled step reaches nothing)",
+                        "properties": {
+                            "touch": numbers(),
+                            "effect": {"type": "string"},
+                            "cancelled": {"type": "string"},
+                            "new_outcomes": {"type": "object", "additionalProperties": numbers()},
+                            "lost_outcomes": {"type": "array", "items": {"type": "string"}},
+                        },
+                        "required": ["new_outcomes"],
+                    }},
+                    "outcomes": {
+                        "type": "object",
+                        "description": "What the whole action reached, by space",
+                        "additionalProperties": numbers(),
+                    },
+                    "goal_distance": {"type": ["number", "null"]},
+                    "collided": {"type": "boolean"},
+                },
+                "required": ["iteration", "space", "goal", "strategy", "strategy_kind", "teacher",
+                    "teacher_failed", "length", "primitives", "procedure", "steps",
+                    "outcomes", "goal_distance", "collided"],
+            }),
+        ),
+        EVALUATION => (
+            "sgim.Evaluation",
+            json!({
+                "title": "sgim.Evaluation",
+                "description": "Testbench errors after `iteration` episodes",
+                "type": "object",
+                "properties": {
+                    "iteration": {"type": "integer"},
+                    "coverage": errors_schema("coverage"),
+                    "execution": errors_schema("execution"),
+                },
+                "required": ["iteration", "coverage", "execution"],
+            }),
+        ),
+        INTEREST_MAP => (
+            "sgim.InterestMap",
+            json!({
+                "title": "sgim.InterestMap",
+                "description": "The interest map at an evaluation: per space, its regions (bounds in the space's units) and their interest per strategy",
+                "type": "object",
+                "properties": {
+                    "iteration": {"type": "integer"},
+                    "spaces": {"type": "array", "items": {
+                        "type": "object",
+                        "properties": {
+                            "space": {"type": "string"},
+                            "region_count": {"type": "integer"},
+                            "mean_interest": {"type": "object", "additionalProperties": {"type": "number"}},
+                            "regions": {"type": "array", "items": {
+                                "type": "object",
+                                "properties": {
+                                    "low": numbers(),
+                                    "high": numbers(),
+                                    "points": {"type": "integer"},
+                                    "interest": {"type": "object", "additionalProperties": {"type": "number"}},
+                                },
+                                "required": ["low", "high", "points", "interest"],
+                            }},
+                        },
+                        "required": ["space", "region_count", "mean_interest", "regions"],
+                    }},
+                },
+                "required": ["iteration", "spaces"],
+            }),
+        ),
+        TEACHER_REQUESTS => (
+            "sgim.TeacherRequest",
+            json!({
+                "title": "sgim.TeacherRequest",
+                "description": "A demonstration request to a teacher",
+                "type": "object",
+                "properties": {
+                    "iteration": {"type": "integer"},
+                    "teacher": {"type": "string"},
+                    "space": {"type": "string"},
+                    "goal": numbers(),
+                },
+                "required": ["iteration", "teacher", "space", "goal"],
+            }),
+        ),
+        TEACHER_ANSWERS => (
+            "sgim.TeacherAnswer",
+            json!({
+                "title": "sgim.TeacherAnswer",
+                "description": "A teacher's answer: its demonstration, or why it gave none",
+                "type": "object",
+                "properties": {
+                    "iteration": {"type": "integer"},
+                    "teacher": {"type": "string"},
+                    "space": {"type": "string"},
+                    "ok": {"type": "boolean"},
+                    "error": {"type": ["string", "null"]},
+                    "kind": {"type": ["string", "null"]},
+                    "outcome": nullable(numbers()),
+                    "primitives": nullable(json!({"type": "array", "items": numbers()})),
+                    "procedure": procedure_schema(),
+                },
+                "required": ["iteration", "teacher", "space", "ok", "error", "kind", "outcome",
+                    "primitives", "procedure"],
+            }),
+        ),
+        _ => return None,
+    };
+    Some(s)
+}

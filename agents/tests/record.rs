@@ -1,0 +1,367 @@
+//! Run records read back with the mcap crate's reader: every channel has its schema, message
+//! counts match the run, every message is JSON that has what its schema requires, a seed gives
+//! one file byte for byte, and recording changes nothing of the run.
+
+use agents::algorithm::AlgorithmConfig;
+use agents::record::{self, RecordConfig, Recorder};
+use agents::run::{self, RunContext, RunSpec};
+use agents::testbench::Testbench;
+use common::{Action, Setup};
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+fn setup_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../configs/setups/{name}.toml"))
+}
+
+fn context(name: &str) -> RunContext {
+    let setup = Setup::load(&setup_path(name)).unwrap();
+    let teachers = teachers::build_teachers(&setup).unwrap();
+    let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
+    RunContext {
+        setup,
+        teachers,
+        testbench,
+    }
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sgim-record-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A subset of JSON Schema (type, properties, required, items, additionalProperties): what the
+/// record's schemas use. Returns the first violation.
+fn validate(schema: &Value, v: &Value, at: &str) -> Result<(), String> {
+    if let Some(t) = schema.get("type") {
+        let types: Vec<&str> = match t {
+            Value::String(s) => vec![s.as_str()],
+            Value::Array(a) => a.iter().filter_map(Value::as_str).collect(),
+            _ => vec![],
+        };
+        let ok = types.iter().any(|t| match *t {
+            "object" => v.is_object(),
+            "array" => v.is_array(),
+            "string" => v.is_string(),
+            "number" => v.is_number(),
+            "integer" => v.is_i64() || v.is_u64(),
+            "boolean" => v.is_boolean(),
+            "null" => v.is_null(),
+            _ => false,
+        });
+        if !ok {
+            return Err(format!("{at}: {v} is not of type {t}"));
+        }
+    }
+    if let (Some(req), Some(obj)) = (schema.get("required"), v.as_object()) {
+        for k in req
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(Value::as_str)
+        {
+            if !obj.contains_key(k) {
+                return Err(format!("{at}: required field {k} is missing"));
+            }
+        }
+    }
+    if let Some(obj) = v.as_object() {
+        let props = schema.get("properties").and_then(Value::as_object);
+        for (k, x) in obj {
+            match props.and_then(|p| p.get(k)) {
+                Some(s) => validate(s, x, &format!("{at}.{k}"))?,
+                None => {
+                    if let Some(s) = schema.get("additionalProperties") {
+                        validate(s, x, &format!("{at}.{k}"))?;
+                    }
+                }
+            }
+        }
+    }
+    if let (Some(items), Some(arr)) = (schema.get("items"), v.as_array()) {
+        for (i, x) in arr.iter().enumerate() {
+            validate(items, x, &format!("{at}[{i}]"))?;
+        }
+    }
+    Ok(())
+}
+
+/// Every message of a record, by topic, after checking each channel's schema and each message
+/// against it.
+fn read_back(path: &Path) -> BTreeMap<String, Vec<(u64, Value)>> {
+    let bytes = std::fs::read(path).unwrap();
+    let summary = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("a summary section");
+    for ch in summary.channels.values() {
+        let schema = ch
+            .schema
+            .as_ref()
+            .unwrap_or_else(|| panic!("{}: no schema", ch.topic));
+        assert_eq!(schema.encoding, "jsonschema", "{}", ch.topic);
+        assert_eq!(ch.message_encoding, "json", "{}", ch.topic);
+        let s: Value = serde_json::from_slice(&schema.data).unwrap();
+        assert_eq!(s["type"], "object", "{}", ch.topic);
+    }
+    let mut out: BTreeMap<String, Vec<(u64, Value)>> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let schema: Value =
+            serde_json::from_slice(&m.channel.schema.as_ref().unwrap().data).unwrap();
+        let v: Value = serde_json::from_slice(&m.data)
+            .unwrap_or_else(|e| panic!("{}: not JSON: {e}", m.channel.topic));
+        if let Err(e) = validate(&schema, &v, &m.channel.topic) {
+            panic!("{e}");
+        }
+        out.entry(m.channel.topic.clone())
+            .or_default()
+            .push((m.log_time, v));
+    }
+    out
+}
+
+fn spec(iterations: usize, seed: u64) -> RunSpec {
+    RunSpec {
+        algorithm: AlgorithmConfig::resolve("SGIM-PB").unwrap(),
+        run: 0,
+        iterations,
+        seed,
+        evaluate_every: 100,
+        execution_sample: 5,
+    }
+}
+
+fn recorded(
+    ctx: &RunContext,
+    spec: &RunSpec,
+    path: &Path,
+    trace_every: usize,
+) -> (run::RunOutput, record::RecordSummary) {
+    let config = RecordConfig {
+        enabled: true,
+        trace_every,
+    };
+    let mut rec = Recorder::create(
+        path,
+        ctx.setup.world(),
+        &run::record_meta(ctx, spec),
+        &config,
+    )
+    .unwrap();
+    let out = run::run_recorded(ctx, spec, None, &mut |_| {}, &mut rec).unwrap();
+    (out, rec.finish().unwrap())
+}
+
+#[test]
+fn a_recorded_run_reads_back_with_its_schemas_and_counts() {
+    let ctx = context("simulation");
+    let dir = scratch("run");
+    let s = spec(300, 7);
+    let path = dir.join("run.mcap");
+    let (out, summary) = recorded(&ctx, &s, &path, 100);
+    let topics = read_back(&path);
+    for t in [
+        "/episodes",
+        "/evaluation",
+        "/interest_map",
+        "/teachers/requests",
+        "/teachers/answers",
+        "/scene/arm",
+        "/scene/table",
+        "/tf",
+    ] {
+        assert!(
+            topics.contains_key(t),
+            "{t} has messages: {:?}",
+            topics.keys()
+        );
+    }
+    let episodes = &topics["/episodes"];
+    assert_eq!(episodes.len(), 300, "one message per episode");
+    assert_eq!(summary.messages["/episodes"], 300);
+    for (i, (_, e)) in episodes.iter().enumerate() {
+        assert_eq!(e["iteration"], i);
+        assert_eq!(e["strategy"], out.choices[i].2.as_str());
+        assert_eq!(e["space"], out.choices[i].1.name());
+        assert_eq!(
+            e["steps"].as_array().unwrap().len(),
+            e["length"].as_u64().unwrap() as usize
+        );
+        assert_eq!(
+            e["primitives"].as_array().unwrap().len(),
+            e["length"].as_u64().unwrap() as usize
+        );
+    }
+    // Log times: one simulated second per episode, more for those replayed in 3D; increasing.
+    assert!(episodes.windows(2).all(|w| w[1].0 > w[0].0));
+    assert_eq!(episodes[2].0 - episodes[1].0, 1_000_000_000);
+    assert_eq!(topics["/evaluation"].len(), out.evaluations.len());
+    assert_eq!(topics["/interest_map"].len(), out.evaluations.len());
+    for ((_, ev), (it, errs)) in topics["/evaluation"].iter().zip(&out.evaluations) {
+        assert_eq!(ev["iteration"], *it);
+        assert!((ev["coverage"]["all"].as_f64().unwrap() - errs.all).abs() < 1e-12);
+    }
+    let last_map = &topics["/interest_map"].last().unwrap().1;
+    let spaces = last_map["spaces"].as_array().unwrap();
+    assert_eq!(spaces.len(), ctx.setup.world().spaces().len());
+    assert!(
+        spaces[0]["regions"].as_array().unwrap()[0]["interest"]["autonomous_action"].is_number()
+    );
+    let requests: usize = out.teacher_requests.iter().map(|r| r.1).sum();
+    assert!(requests > 0, "SGIM-PB asked its teachers");
+    assert_eq!(topics["/teachers/requests"].len(), requests);
+    assert_eq!(topics["/teachers/answers"].len(), requests);
+    let mimicked = episodes
+        .iter()
+        .filter(|(_, e)| e["teacher"].is_string())
+        .count();
+    assert_eq!(
+        mimicked, requests,
+        "no request failed here: one per mimicry episode"
+    );
+    // 3D: iterations 0, 100 and 200 are replayed.
+    assert_eq!(summary.traced_episodes, 3);
+    let table = &topics["/scene/table"];
+    let replayed_primitives: usize = [0, 100, 200]
+        .iter()
+        .map(|&i| episodes[i].1["length"].as_u64().unwrap() as usize)
+        .sum();
+    let cancelled_early: usize = [0, 100, 200]
+        .iter()
+        .map(|&i| {
+            episodes[i].1["steps"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|s| s["cancelled"] == "earlier")
+                .count()
+        })
+        .sum();
+    assert_eq!(
+        table.len(),
+        3 + replayed_primitives - cancelled_early,
+        "a table update per replay and per primitive run"
+    );
+    for (_, tf) in &topics["/tf"] {
+        assert_eq!(
+            tf["transforms"].as_array().unwrap().len(),
+            8,
+            "the right arm's links"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_seed_gives_one_record_and_recording_changes_nothing() {
+    let ctx = context("planar-arm");
+    let dir = scratch("seed");
+    let s = RunSpec {
+        algorithm: AlgorithmConfig::resolve("GoalBabbling").unwrap(),
+        ..spec(200, 3)
+    };
+    let (a, sa) = recorded(&ctx, &s, &dir.join("a.mcap"), 50);
+    let (_, sb) = recorded(&ctx, &s, &dir.join("b.mcap"), 50);
+    assert_eq!(
+        std::fs::read(dir.join("a.mcap")).unwrap(),
+        std::fs::read(dir.join("b.mcap")).unwrap(),
+        "byte for byte"
+    );
+    assert_eq!(sa.messages, sb.messages);
+    assert_eq!(sa.traced_episodes, 0, "no 3D replay for the planar arm");
+    let plain = run::run(&ctx, &s, None, &mut |_| {}).unwrap();
+    assert_eq!(
+        run::csv_files(std::slice::from_ref(&a)),
+        run::csv_files(&[plain])
+    );
+    let topics = read_back(&dir.join("a.mcap"));
+    assert_eq!(topics["/episodes"].len(), 200);
+    assert!(!topics.contains_key("/tf"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_recorded_action_replays_its_trajectory_over_the_table() {
+    let setup = Setup::load(&setup_path("simulation")).unwrap();
+    let world = setup.world();
+    // A demonstration of ActionTeacher1: it picks the blue object and places it.
+    let teachers = teachers::build_teachers(&setup).unwrap();
+    let t1 = teachers
+        .iter()
+        .find(|t| t.info().name == "ActionTeacher1")
+        .unwrap();
+    let action: Action = match &t1.repertoire()[0] {
+        common::teacher::Demo::Action { action, .. } => action.clone(),
+        other => panic!("an action demo, not {other:?}"),
+    };
+    let dir = scratch("action");
+    let path = dir.join("a.mcap");
+    let (episode, summary) = record::record_action(&path, &setup, &action, 0).unwrap();
+    let (_, traces) = world
+        .execute_traced(&action, &mut common::seeded_rng(0))
+        .unwrap();
+    let steps: usize = traces.iter().map(Vec::len).sum();
+    let topics = read_back(&path);
+    assert_eq!(summary.traced_episodes, 1);
+    assert_eq!(topics["/episodes"].len(), 1);
+    assert_eq!(
+        topics["/tf"].len(),
+        steps + 1,
+        "the start pose and every step"
+    );
+    // dt = 0.01 s per step: real speed.
+    let tf = &topics["/tf"];
+    assert_eq!(tf[1].0 - tf[0].0, 10_000_000);
+    assert_eq!(tf.last().unwrap().0 - tf[0].0, steps as u64 * 10_000_000);
+    assert_eq!(topics["/scene/table"].len(), 1 + action.len());
+    // Pick, then place: the arm's entities change twice after the first.
+    assert_eq!(topics["/scene/arm"].len(), 3);
+    // Each touch is drawn where the tip met the table, and the tip is there when it does.
+    let touches: Vec<[f64; 2]> = episode.steps.iter().filter_map(|s| s.touch).collect();
+    assert_eq!(touches.len(), 2);
+    let last_table = &topics["/scene/table"].last().unwrap().1;
+    let drawn = last_table["entities"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["id"] == "touches")
+        .unwrap()["spheres"]
+        .as_array()
+        .unwrap()
+        .clone();
+    assert_eq!(drawn.len(), 2);
+    for (d, t) in drawn.iter().zip(&touches) {
+        let p = &d["pose"]["position"];
+        assert!((p["x"].as_f64().unwrap() - t[0]).abs() < 1e-4);
+        assert!((p["y"].as_f64().unwrap() - t[1]).abs() < 1e-4);
+    }
+    let end_of_first = traces[0].len();
+    let tip = tf[end_of_first].1["transforms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["child_frame_id"] == "yumi_tip_r")
+        .unwrap()["translation"]
+        .clone();
+    let table_z = world.table().z;
+    assert!(
+        (tip["x"].as_f64().unwrap() - touches[0][0]).abs() < 0.01,
+        "{tip}"
+    );
+    assert!(
+        (tip["y"].as_f64().unwrap() - touches[0][1]).abs() < 0.01,
+        "{tip}"
+    );
+    let dz = tip["z"].as_f64().unwrap() - table_z;
+    // The trajectory's last step is the one that crossed the top (the arm then stops a step
+    // above it): the tip is at the table, within a step's travel.
+    assert!(
+        dz.abs() < 0.02,
+        "the tip is at the table when it touches: {dz}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
