@@ -33,6 +33,8 @@ enum Command {
     Experiment(commands::experiment::Args),
     /// Records one action as MCAP, with its 3D replay for Foxglove (YuMi setups).
     Record(commands::record::Args),
+    /// The paper's figures and tables from a run's or an experiment's folder (PNG, SVG, HTML).
+    Report(commands::report::Args),
 }
 
 fn main() -> ExitCode {
@@ -45,6 +47,7 @@ fn main() -> ExitCode {
         Command::Run(a) => commands::run::run(a),
         Command::Experiment(a) => commands::experiment::run(a),
         Command::Record(a) => commands::record::run(a),
+        Command::Report(a) => commands::report::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -12,6 +12,12 @@ pub struct Args {
     /// Output folder.
     #[arg(long)]
     out: PathBuf,
+    /// Writes no run.mcap in the runs' folders (overrides the file's `[record]`).
+    #[arg(long)]
+    no_record: bool,
+    /// Makes no report (OUT/report/) at the end.
+    #[arg(long)]
+    no_report: bool,
 }
 
 struct Bars {
@@ -50,7 +56,10 @@ impl Progress for Bars {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let exp = Experiment::load(&a.file)?;
+    let mut exp = Experiment::load(&a.file)?;
+    if a.no_record {
+        exp.config.record.enabled = false;
+    }
     let bars = Bars {
         multi: MultiProgress::new(),
         bars: Mutex::new(HashMap::new()),
@@ -77,6 +86,10 @@ pub fn run(a: Args) -> Result<()> {
             print!("{:>16}", format!("{:.3} ± {:.3}", st.mean, st.std));
         }
         println!();
+    }
+    if !a.no_report {
+        let r = super::report::report(&a.out, &a.out.join("report"))?;
+        println!("report: {}", r.out.join("index.html").display());
     }
     println!("results in {}", a.out.display());
     Ok(())

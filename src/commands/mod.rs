@@ -5,6 +5,7 @@ pub mod explore;
 pub mod fk;
 pub mod progress;
 pub mod record;
+pub mod report;
 pub mod run;
 pub mod teachers;
 pub mod world;

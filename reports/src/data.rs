@@ -1,0 +1,261 @@
+//! The CSV files a run or an experiment writes (agents::run::csv_files), read back. Headers are
+//! checked, and every error names the file and the line.
+
+use crate::ReportError;
+use std::path::Path;
+
+/// One row of evaluation.csv or execution.csv.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ErrorRow {
+    pub algorithm: String,
+    pub run: usize,
+    pub iteration: usize,
+    /// `all` or a space name.
+    pub space: String,
+    pub error: f64,
+}
+
+/// One row of choices.csv: what an episode chose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChoiceRow {
+    pub algorithm: String,
+    pub run: usize,
+    pub iteration: usize,
+    pub space: String,
+    pub strategy: String,
+}
+
+/// One row of hierarchy.csv: how many testbench goals of a space the final inverse model reaches
+/// through a route (`action`, or the procedural space `omegaI,omegaJ`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RouteRow {
+    pub algorithm: String,
+    pub run: usize,
+    pub space: String,
+    pub route: String,
+    pub count: usize,
+}
+
+/// One row of action_sizes.csv.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SizeRow {
+    pub algorithm: String,
+    pub run: usize,
+    pub space: String,
+    pub size: usize,
+    pub count: usize,
+}
+
+/// Everything a report is made from.
+#[derive(Debug, Clone, Default)]
+pub struct Data {
+    pub evaluation: Vec<ErrorRow>,
+    pub execution: Vec<ErrorRow>,
+    pub choices: Vec<ChoiceRow>,
+    pub hierarchy: Vec<RouteRow>,
+    pub sizes: Vec<SizeRow>,
+    /// Algorithms in the order they first appear in evaluation.csv.
+    pub algorithms: Vec<String>,
+    /// The setup's spaces (those evaluated), in space order.
+    pub spaces: Vec<String>,
+}
+
+/// Splits a CSV line; fields may be quoted (hierarchy.csv quotes its routes).
+fn fields(line: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut cur = String::new();
+    let mut quoted = false;
+    let mut chars = line.chars().peekable();
+    while let Some(c) = chars.next() {
+        match c {
+            '"' if quoted && chars.peek() == Some(&'"') => {
+                cur.push('"');
+                chars.next();
+            }
+            '"' => quoted = !quoted,
+            ',' if !quoted => out.push(std::mem::take(&mut cur)),
+            c => cur.push(c),
+        }
+    }
+    out.push(cur);
+    out
+}
+
+/// A file's rows: (line number, fields).
+type Rows = Vec<(usize, Vec<String>)>;
+
+/// The rows of `name` under `dir` (each split into fields), after its header; `None` when the
+/// file is absent.
+fn rows(dir: &Path, name: &str, header: &str) -> Result<Option<Rows>, ReportError> {
+    let file = dir.join(name);
+    if !file.exists() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&file).map_err(|source| ReportError::Read {
+        file: file.clone(),
+        source,
+    })?;
+    let mut lines = text.lines();
+    let first = lines.next().unwrap_or_default();
+    if first.trim() != header {
+        return Err(ReportError::Csv {
+            file,
+            line: 1,
+            message: format!("header is `{first}`, expected `{header}`"),
+        });
+    }
+    let n = header.split(',').count();
+    let mut out = Vec::new();
+    for (i, l) in lines.enumerate() {
+        if l.trim().is_empty() {
+            continue;
+        }
+        let f = fields(l);
+        if f.len() != n {
+            return Err(ReportError::Csv {
+                file,
+                line: i + 2,
+                message: format!("{} fields, expected {n}", f.len()),
+            });
+        }
+        out.push((i + 2, f));
+    }
+    Ok(Some(out))
+}
+
+fn parse<T: std::str::FromStr>(
+    file: &Path,
+    line: usize,
+    what: &str,
+    v: &str,
+) -> Result<T, ReportError> {
+    v.trim().parse().map_err(|_| ReportError::Csv {
+        file: file.to_path_buf(),
+        line,
+        message: format!("{what} `{v}` is not a number"),
+    })
+}
+
+fn errors(dir: &Path, name: &str) -> Result<Option<Vec<ErrorRow>>, ReportError> {
+    let file = dir.join(name);
+    let Some(rows) = rows(dir, name, "algorithm,run,iteration,space,error")? else {
+        return Ok(None);
+    };
+    rows.into_iter()
+        .map(|(line, f)| {
+            let error: f64 = parse(&file, line, "error", &f[4])?;
+            if !error.is_finite() {
+                return Err(ReportError::Csv {
+                    file: file.clone(),
+                    line,
+                    message: format!("error `{}` is not finite", f[4]),
+                });
+            }
+            Ok(ErrorRow {
+                algorithm: f[0].clone(),
+                run: parse(&file, line, "run", &f[1])?,
+                iteration: parse(&file, line, "iteration", &f[2])?,
+                space: f[3].clone(),
+                error,
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map(Some)
+}
+
+impl Data {
+    /// Reads a run's or an experiment's folder. evaluation.csv must be there; the other files
+    /// are optional (their figures are then left out).
+    pub fn read(dir: &Path) -> Result<Data, ReportError> {
+        let evaluation = errors(dir, "evaluation.csv")?.ok_or_else(|| ReportError::NotAResult {
+            dir: dir.to_path_buf(),
+        })?;
+        let execution = errors(dir, "execution.csv")?.unwrap_or_default();
+        let file = dir.join("choices.csv");
+        let choices = rows(dir, "choices.csv", "algorithm,run,iteration,space,strategy")?
+            .unwrap_or_default()
+            .into_iter()
+            .map(|(line, f)| {
+                Ok(ChoiceRow {
+                    algorithm: f[0].clone(),
+                    run: parse(&file, line, "run", &f[1])?,
+                    iteration: parse(&file, line, "iteration", &f[2])?,
+                    space: f[3].clone(),
+                    strategy: f[4].clone(),
+                })
+            })
+            .collect::<Result<Vec<_>, ReportError>>()?;
+        let file = dir.join("hierarchy.csv");
+        let hierarchy = rows(
+            dir,
+            "hierarchy.csv",
+            "algorithm,run,space,procedure_space,count",
+        )?
+        .unwrap_or_default()
+        .into_iter()
+        .map(|(line, f)| {
+            Ok(RouteRow {
+                algorithm: f[0].clone(),
+                run: parse(&file, line, "run", &f[1])?,
+                space: f[2].clone(),
+                route: f[3].clone(),
+                count: parse(&file, line, "count", &f[4])?,
+            })
+        })
+        .collect::<Result<Vec<_>, ReportError>>()?;
+        let file = dir.join("action_sizes.csv");
+        let sizes = rows(dir, "action_sizes.csv", "algorithm,run,space,size,count")?
+            .unwrap_or_default()
+            .into_iter()
+            .map(|(line, f)| {
+                Ok(SizeRow {
+                    algorithm: f[0].clone(),
+                    run: parse(&file, line, "run", &f[1])?,
+                    space: f[2].clone(),
+                    size: parse(&file, line, "size", &f[3])?,
+                    count: parse(&file, line, "count", &f[4])?,
+                })
+            })
+            .collect::<Result<Vec<_>, ReportError>>()?;
+        let mut algorithms: Vec<String> = Vec::new();
+        let mut spaces: Vec<String> = Vec::new();
+        for r in &evaluation {
+            if !algorithms.contains(&r.algorithm) {
+                algorithms.push(r.algorithm.clone());
+            }
+            if r.space != "all" && !spaces.contains(&r.space) {
+                spaces.push(r.space.clone());
+            }
+        }
+        spaces.sort();
+        if evaluation.is_empty() {
+            return Err(ReportError::Csv {
+                file: dir.join("evaluation.csv"),
+                line: 2,
+                message: "no evaluation rows".into(),
+            });
+        }
+        Ok(Data {
+            evaluation,
+            execution,
+            choices,
+            hierarchy,
+            sizes,
+            algorithms,
+            spaces,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quoted_fields_keep_their_commas() {
+        assert_eq!(
+            fields("SGIM-PB,0,omega3,\"omega1,omega2\",12"),
+            vec!["SGIM-PB", "0", "omega3", "omega1,omega2", "12"]
+        );
+    }
+}

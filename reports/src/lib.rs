@@ -1,0 +1,426 @@
+//! Reports: the paper's figures and tables from the CSV files of a run or an experiment folder,
+//! as PNG and SVG plots and an `index.html` that shows them with their captions.
+//!
+//! A crate of its own (rather than a module of the `sgim` binary) so that its plotting
+//! dependencies build only here, its errors are typed like every library's, and its tests read
+//! CSV files with no learner involved. It reads the files `agents::run::csv_files` writes and
+//! nothing else: a report can be made again, from results of any age, without rerunning.
+//!
+//! - [`data`]: the CSV files, read back with their headers checked;
+//! - [`stats`]: mean and standard deviation over runs, the Mann-Whitney U test;
+//! - [`figures`]: evaluation over iterations (all goals and per space, coverage and execution),
+//!   strategy and task choices over time, histograms of (space, strategy) choices, the discovered
+//!   hierarchy with the ground truth marked, action sizes per space;
+//! - this module: the tables of final errors and tests, and the page.
+
+pub mod data;
+pub mod figures;
+pub mod stats;
+
+use data::{Data, ErrorRow};
+use figures::Figure;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum ReportError {
+    #[error("{file}: cannot read: {source}")]
+    Read {
+        file: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{file}, line {line}: {message}")]
+    Csv {
+        file: PathBuf,
+        line: usize,
+        message: String,
+    },
+    #[error("{dir}: holds no evaluation.csv: not the folder of a run or an experiment")]
+    NotAResult { dir: PathBuf },
+    #[error("{file}: cannot draw: {message}")]
+    Draw { file: PathBuf, message: String },
+    #[error("{file}: cannot write: {source}")]
+    Write {
+        file: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("the embedded font cannot be loaded")]
+    Font,
+}
+
+/// An algorithm's final errors in one space, over its runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FinalError {
+    pub algorithm: String,
+    /// `all` or a space name.
+    pub space: String,
+    pub mean: f64,
+    pub std: f64,
+    /// One value per run: the error at the run's last evaluation.
+    pub values: Vec<f64>,
+}
+
+/// A Mann-Whitney U test of two algorithms' final errors in one space.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Comparison {
+    pub a: String,
+    pub b: String,
+    pub space: String,
+    pub test: stats::MannWhitney,
+    /// Whether `a`'s median final error is below `b`'s.
+    pub a_lower: bool,
+}
+
+/// What a report holds, as written.
+#[derive(Debug, Clone)]
+pub struct Report {
+    pub out: PathBuf,
+    pub figures: Vec<Figure>,
+    pub final_errors: Vec<FinalError>,
+    pub comparisons: Vec<Comparison>,
+    /// Figures the data could not support, and why.
+    pub left_out: Vec<String>,
+}
+
+fn register_font() -> Result<(), ReportError> {
+    static FONT: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *FONT.get_or_init(|| {
+        plotters::style::register_font(
+            "sans-serif",
+            plotters::style::FontStyle::Normal,
+            dejavu::sans::regular(),
+        )
+        .is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(ReportError::Font)
+    }
+}
+
+/// Each run's error at its last evaluation, per algorithm and space ("all" first).
+pub fn final_errors(
+    rows: &[ErrorRow],
+    algorithms: &[String],
+    spaces: &[String],
+) -> Vec<FinalError> {
+    let mut last: BTreeMap<(&str, usize), usize> = BTreeMap::new();
+    for r in rows {
+        let e = last.entry((&r.algorithm, r.run)).or_default();
+        *e = (*e).max(r.iteration);
+    }
+    let mut out = Vec::new();
+    for a in algorithms {
+        for s in std::iter::once(&"all".to_string()).chain(spaces) {
+            let values: Vec<f64> = rows
+                .iter()
+                .filter(|r| {
+                    &r.algorithm == a
+                        && &r.space == s
+                        && last.get(&(r.algorithm.as_str(), r.run)) == Some(&r.iteration)
+                })
+                .map(|r| r.error)
+                .collect();
+            if values.is_empty() {
+                continue;
+            }
+            let (mean, std) = stats::mean_std(&values);
+            out.push(FinalError {
+                algorithm: a.clone(),
+                space: s.clone(),
+                mean,
+                std,
+                values,
+            });
+        }
+    }
+    out
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    if n == 0 {
+        f64::NAN
+    } else if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        (s[n / 2 - 1] + s[n / 2]) / 2.0
+    }
+}
+
+/// Mann-Whitney tests between every pair of algorithms, per space.
+pub fn comparisons(finals: &[FinalError], algorithms: &[String]) -> Vec<Comparison> {
+    let mut out = Vec::new();
+    for (i, a) in algorithms.iter().enumerate() {
+        for b in &algorithms[i + 1..] {
+            for fa in finals.iter().filter(|f| &f.algorithm == a) {
+                let Some(fb) = finals
+                    .iter()
+                    .find(|f| &f.algorithm == b && f.space == fa.space)
+                else {
+                    continue;
+                };
+                if let Some(test) = stats::mann_whitney(&fa.values, &fb.values) {
+                    out.push(Comparison {
+                        a: a.clone(),
+                        b: b.clone(),
+                        space: fa.space.clone(),
+                        test,
+                        a_lower: median(&fa.values) < median(&fb.values),
+                    });
+                }
+            }
+        }
+    }
+    out
+}
+
+fn write_file(file: PathBuf, text: &str) -> Result<(), ReportError> {
+    std::fs::write(&file, text).map_err(|source| ReportError::Write { file, source })
+}
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// Makes the report of the run or experiment folder `dir` into `out`: every figure the data
+/// supports (PNG and SVG), final_errors.csv, mann_whitney.csv and index.html.
+pub fn write(dir: &Path, out: &Path) -> Result<Report, ReportError> {
+    let data = Data::read(dir)?;
+    register_font()?;
+    std::fs::create_dir_all(out).map_err(|source| ReportError::Write {
+        file: out.to_path_buf(),
+        source,
+    })?;
+    let mut figures = Vec::new();
+    let mut left_out = Vec::new();
+    figures.extend(figures::evaluation(
+        out,
+        &data,
+        &data.evaluation,
+        "coverage",
+    )?);
+    let exec = figures::evaluation(out, &data, &data.execution, "execution")?;
+    if exec.is_empty() {
+        left_out.push("execution errors: execution.csv is empty or absent".into());
+    }
+    figures.extend(exec);
+    for (name, f) in [
+        (
+            "strategy and task choices: no learning algorithm's choices (choices.csv)",
+            figures::choices_over_time(out, &data)?,
+        ),
+        (
+            "(space, strategy) histograms: no choices (choices.csv)",
+            figures::choice_histograms(out, &data)?,
+        ),
+        (
+            "discovered hierarchy: no algorithm's inverse model uses procedures in a complex space (hierarchy.csv)",
+            figures::hierarchy(out, &data)?,
+        ),
+        (
+            "action sizes: action_sizes.csv is empty or absent",
+            figures::action_sizes(out, &data)?,
+        ),
+    ] {
+        if f.is_empty() {
+            left_out.push(name.to_string());
+        }
+        figures.extend(f);
+    }
+    let finals = final_errors(&data.evaluation, &data.algorithms, &data.spaces);
+    let exec_finals = final_errors(&data.execution, &data.algorithms, &data.spaces);
+    let tests = comparisons(&finals, &data.algorithms);
+    if data.algorithms.len() < 2 {
+        left_out.push("significance tests: they need two algorithms".into());
+    }
+    let mut csv = String::from("kind,algorithm,space,mean,std,runs\n");
+    for (kind, fs) in [("coverage", &finals), ("execution", &exec_finals)] {
+        for f in fs {
+            let _ = writeln!(
+                csv,
+                "{kind},{},{},{},{},{}",
+                f.algorithm,
+                f.space,
+                f.mean,
+                f.std,
+                f.values.len()
+            );
+        }
+    }
+    write_file(out.join("final_errors.csv"), &csv)?;
+    let mut csv = String::from("a,b,space,u,p,exact,a_lower\n");
+    for c in &tests {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},{}",
+            c.a, c.b, c.space, c.test.u, c.test.p, c.test.exact, c.a_lower
+        );
+    }
+    write_file(out.join("mann_whitney.csv"), &csv)?;
+    let html = page(
+        dir,
+        &data,
+        &figures,
+        &finals,
+        &exec_finals,
+        &tests,
+        &left_out,
+    );
+    write_file(out.join("index.html"), &html)?;
+    Ok(Report {
+        out: out.to_path_buf(),
+        figures,
+        final_errors: finals,
+        comparisons: tests,
+        left_out,
+    })
+}
+
+fn finals_table(html: &mut String, finals: &[FinalError], data: &Data) {
+    let spaces: Vec<String> = std::iter::once("all".to_string())
+        .chain(data.spaces.iter().cloned())
+        .filter(|s| finals.iter().any(|f| &f.space == s))
+        .collect();
+    html.push_str("<table><tr><th>algorithm</th><th>runs</th>");
+    for s in &spaces {
+        let _ = write!(html, "<th>{}</th>", escape(s));
+    }
+    html.push_str("</tr>\n");
+    for a in &data.algorithms {
+        let row: Vec<&FinalError> = finals.iter().filter(|f| &f.algorithm == a).collect();
+        let Some(first) = row.first() else { continue };
+        let _ = write!(
+            html,
+            "<tr><td>{}</td><td>{}</td>",
+            escape(a),
+            first.values.len()
+        );
+        for s in &spaces {
+            match row.iter().find(|f| &f.space == s) {
+                Some(f) => {
+                    // The lowest mean of the column in bold.
+                    let best = finals
+                        .iter()
+                        .filter(|g| &g.space == s)
+                        .all(|g| g.mean >= f.mean);
+                    let cell = format!("{:.4} ± {:.4}", f.mean, f.std);
+                    if best {
+                        let _ = write!(html, "<td><b>{cell}</b></td>");
+                    } else {
+                        let _ = write!(html, "<td>{cell}</td>");
+                    }
+                }
+                None => html.push_str("<td></td>"),
+            }
+        }
+        html.push_str("</tr>\n");
+    }
+    html.push_str("</table>\n");
+}
+
+#[allow(clippy::too_many_arguments)]
+fn page(
+    dir: &Path,
+    data: &Data,
+    figures: &[Figure],
+    finals: &[FinalError],
+    exec_finals: &[FinalError],
+    tests: &[Comparison],
+    left_out: &[String],
+) -> String {
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        r#"<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>SGIM report: {src}</title>
+<style>
+body {{ font-family: sans-serif; max-width: 1200px; margin: 2em auto; padding: 0 1em; color: #222; }}
+figure {{ margin: 2em 0; }} img {{ max-width: 100%; border: 1px solid #ddd; }}
+figcaption {{ color: #444; margin-top: .5em; }}
+table {{ border-collapse: collapse; margin: 1em 0; }} td, th {{ border: 1px solid #ccc; padding: .3em .6em; text-align: right; }}
+th {{ background: #f4f4f4; }} td:first-child {{ text-align: left; }}
+</style></head><body>
+<h1>SGIM report</h1>
+<p>From <code>{src}</code>: {algs}; outcome spaces {spaces}. Each figure links to its SVG.</p>
+"#,
+        src = escape(&dir.display().to_string()),
+        algs = escape(&data.algorithms.join(", ")),
+        spaces = escape(&data.spaces.join(", ")),
+    );
+    h.push_str("<h2>Final errors</h2>\n<p>Coverage error at each run's last evaluation (the paper's measure), mean ± standard deviation over runs; the lowest of each column in bold. Also in <a href=\"final_errors.csv\">final_errors.csv</a>.</p>\n");
+    finals_table(&mut h, finals, data);
+    if !exec_finals.is_empty() {
+        h.push_str("<p>Execution error (the inverse model's actions executed) at the last evaluation:</p>\n");
+        finals_table(&mut h, exec_finals, data);
+    }
+    h.push_str("<h2>Significance</h2>\n");
+    if tests.is_empty() {
+        h.push_str("<p>No test: they need two algorithms with final errors.</p>\n");
+    } else {
+        h.push_str("<p>Two-sided Mann-Whitney U tests of the final coverage errors between every pair of algorithms, per space (exact p-values without ties; normal approximation with tie and continuity corrections otherwise). <b>Bold</b>: p &lt; 0.05, with the algorithm of the lower median named. With n runs each the smallest exact p is 2 / C(2n, n): 0.008 for 5 runs, 0.1 for 2. Also in <a href=\"mann_whitney.csv\">mann_whitney.csv</a>.</p>\n");
+        let spaces: Vec<String> = std::iter::once("all".to_string())
+            .chain(data.spaces.iter().cloned())
+            .filter(|s| tests.iter().any(|t| &t.space == s))
+            .collect();
+        h.push_str("<table><tr><th>pair</th>");
+        for s in &spaces {
+            let _ = write!(h, "<th>{}</th>", escape(s));
+        }
+        h.push_str("</tr>\n");
+        let mut pairs: Vec<(&str, &str)> = Vec::new();
+        for t in tests {
+            if !pairs.contains(&(t.a.as_str(), t.b.as_str())) {
+                pairs.push((&t.a, &t.b));
+            }
+        }
+        for (a, b) in pairs {
+            let _ = write!(h, "<tr><td>{} vs {}</td>", escape(a), escape(b));
+            for s in &spaces {
+                match tests.iter().find(|t| t.a == a && t.b == b && &t.space == s) {
+                    Some(t) => {
+                        let lower = if t.a_lower { a } else { b };
+                        let cell = format!("U = {}, p = {:.3}", t.test.u, t.test.p);
+                        if t.test.p < 0.05 {
+                            let _ = write!(h, "<td><b>{cell}</b> ({} lower)</td>", escape(lower));
+                        } else {
+                            let _ = write!(h, "<td>{cell}</td>");
+                        }
+                    }
+                    None => h.push_str("<td></td>"),
+                }
+            }
+            h.push_str("</tr>\n");
+        }
+        h.push_str("</table>\n");
+    }
+    h.push_str("<h2>Figures</h2>\n");
+    for f in figures {
+        let _ = writeln!(
+            h,
+            "<figure id=\"{stem}\"><h3>{title}</h3><a href=\"{stem}.svg\"><img src=\"{stem}.png\" alt=\"{title}\"></a><figcaption>{caption}</figcaption></figure>",
+            stem = escape(&f.stem),
+            title = escape(&f.title),
+            caption = escape(&f.caption),
+        );
+    }
+    if !left_out.is_empty() {
+        h.push_str("<h2>Left out</h2>\n<ul>\n");
+        for l in left_out {
+            let _ = writeln!(h, "<li>{}</li>", escape(l));
+        }
+        h.push_str("</ul>\n");
+    }
+    h.push_str("</body></html>\n");
+    h
+}
