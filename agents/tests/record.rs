@@ -208,9 +208,14 @@ fn a_recorded_run_reads_back_with_its_schemas_and_counts() {
     let last_map = &topics["/interest_map"].last().unwrap().1;
     let spaces = last_map["spaces"].as_array().unwrap();
     assert_eq!(spaces.len(), ctx.setup.world().spaces().len());
-    assert!(
-        spaces[0]["regions"].as_array().unwrap()[0]["interest"]["autonomous_action"].is_number()
+    let strategies = last_map["strategies"].as_array().unwrap();
+    assert_eq!(strategies[0], "autonomous_action");
+    let region = &spaces[0]["regions"].as_array().unwrap()[0];
+    assert_eq!(
+        region["interest"].as_array().unwrap().len(),
+        strategies.len()
     );
+    assert!(spaces[0]["mean_interest"]["autonomous_action"].is_number());
     let requests: usize = out.teacher_requests.iter().map(|r| r.1).sum();
     assert!(requests > 0, "SGIM-PB asked its teachers");
     assert_eq!(topics["/teachers/requests"].len(), requests);

@@ -212,6 +212,7 @@ fn draw_curves<DB: DrawingBackend>(
         .map_err(de)?;
     chart
         .configure_mesh()
+        .light_line_style(WHITE)
         .x_desc("iteration")
         .y_desc(y_desc)
         .x_label_formatter(&|x| format!("{x:.0}"))
@@ -394,6 +395,7 @@ fn draw_fractions<DB: DrawingBackend>(
         .map_err(de)?;
     chart
         .configure_mesh()
+        .light_line_style(WHITE)
         .x_desc("iteration")
         .y_desc("% of choices")
         .x_label_formatter(&|x| format!("{x:.0}"))
@@ -558,6 +560,7 @@ fn draw_bars<DB: DrawingBackend>(
     };
     chart
         .configure_mesh()
+        .light_line_style(WHITE)
         .disable_x_mesh()
         .x_labels(n + 1)
         .x_label_formatter(&label)
@@ -731,6 +734,7 @@ fn draw_heatmap<DB: DrawingBackend>(
     };
     chart
         .configure_mesh()
+        .light_line_style(WHITE)
         .disable_mesh()
         .x_labels(spaces.len() + 1)
         .y_labels(spaces.len() + 1)

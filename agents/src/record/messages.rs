@@ -18,25 +18,86 @@ pub const INTEREST_MAP: &str = "/interest_map";
 pub const TEACHER_REQUESTS: &str = "/teachers/requests";
 pub const TEACHER_ANSWERS: &str = "/teachers/answers";
 
-/// `v` rounded to five decimals, which JSON writes in at most eight characters.
-pub fn dec5(v: f64) -> f64 {
-    (v * 1e5).round() / 1e5
+/// The record's number format: `f64` values written to five decimals, as fixed-point numbers
+/// made with integer arithmetic (`-0.46749`, `0.25`, `3`). The coordinates the record holds
+/// (metres, sound parameters, normalised primitive parameters) are of order 1: five decimals are
+/// 10 micrometres on the table and 1e-5 of a parameter's range, far below the learner's
+/// exploration noise (0.02). Short numbers written fast are most of what keeps the record within
+/// its budget of a run's time (docs/records.md). `f32` values keep their shortest form, for the
+/// few small quantities (distances, interests) that need their significant digits.
+pub struct Dec5Formatter;
+
+impl serde_json::ser::Formatter for Dec5Formatter {
+    fn write_f64<W: ?Sized + std::io::Write>(&mut self, w: &mut W, v: f64) -> std::io::Result<()> {
+        write_dec5(w, v)
+    }
 }
 
-/// Coordinates (metres, sound parameters, normalised primitive parameters, all of order 1)
-/// written to five decimals: 10 micrometres on the table, 1e-5 of a parameter's range, far
-/// below the learner's exploration noise (0.02). Shorter numbers are most of what keeps the
-/// record within its budget of a run's time (docs/records.md).
+/// Writes `v` to five decimals, trailing zeros trimmed; `null` for a value that is not finite
+/// (as serde_json does).
+pub fn write_dec5<W: ?Sized + std::io::Write>(w: &mut W, v: f64) -> std::io::Result<()> {
+    if !v.is_finite() {
+        return w.write_all(b"null");
+    }
+    let scaled = (v * 1e5).round();
+    if scaled.abs() >= 1e15 {
+        use serde_json::ser::Formatter;
+        return serde_json::ser::CompactFormatter.write_f64(w, v);
+    }
+    let n = scaled as i64;
+    let u = n.unsigned_abs();
+    let (int, frac) = (u / 100_000, u % 100_000);
+    let mut buf = [0u8; 32];
+    let mut len = 0;
+    if n < 0 {
+        buf[0] = b'-';
+        len = 1;
+    }
+    let mut digits = [0u8; 20];
+    let mut k = 0;
+    let mut x = int;
+    loop {
+        digits[k] = b'0' + (x % 10) as u8;
+        k += 1;
+        x /= 10;
+        if x == 0 {
+            break;
+        }
+    }
+    for d in digits[..k].iter().rev() {
+        buf[len] = *d;
+        len += 1;
+    }
+    if frac > 0 {
+        buf[len] = b'.';
+        len += 1;
+        let mut f = frac;
+        let mut places = 5;
+        while f % 10 == 0 {
+            f /= 10;
+            places -= 1;
+        }
+        for p in (0..places).rev() {
+            buf[len + p] = b'0' + (f % 10) as u8;
+            f /= 10;
+        }
+        len += places;
+    }
+    w.write_all(&buf[..len])
+}
+
+/// Serialises `msg` into `buf` in the record's number format.
+pub fn to_writer<T: Serialize + ?Sized>(buf: &mut Vec<u8>, msg: &T) -> serde_json::Result<()> {
+    let mut ser = serde_json::Serializer::with_formatter(buf, Dec5Formatter);
+    msg.serialize(&mut ser)
+}
+
+/// Coordinates, written to five decimals by [`Dec5Formatter`].
 pub struct Dec5<'a>(pub &'a [f64]);
 
 impl Serialize for Dec5<'_> {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        use serde::ser::SerializeSeq;
-        let mut seq = s.serialize_seq(Some(self.0.len()))?;
-        for v in self.0 {
-            seq.serialize_element(&dec5(*v))?;
-        }
-        seq.end()
+        self.0.serialize(s)
     }
 }
 
@@ -221,7 +282,7 @@ pub struct EpisodeMsg<'a> {
     /// What the whole action reached: the last completed step's outcomes.
     pub outcomes: OutcomesMsg<'a>,
     /// Nearest normalised distance from the goal to what the episode reached in its space.
-    pub goal_distance: Option<f64>,
+    pub goal_distance: Option<f32>,
     pub collided: bool,
 }
 
@@ -260,8 +321,8 @@ pub struct RegionMsg {
     pub low: Vec<f32>,
     pub high: Vec<f32>,
     pub points: usize,
-    /// Interest per strategy name.
-    pub interest: BTreeMap<String, f32>,
+    /// Interest per strategy, in the order of the message's `strategies`.
+    pub interest: Vec<f32>,
 }
 
 /// One space of the interest map.
@@ -278,6 +339,8 @@ pub struct SpaceMapMsg {
 #[derive(Debug, Clone, Serialize)]
 pub struct InterestMapMsg {
     pub iteration: usize,
+    /// The learner's strategies: the order of every region's `interest`.
+    pub strategies: Vec<String>,
     pub spaces: Vec<SpaceMapMsg>,
 }
 
@@ -447,10 +510,11 @@ pub fn schema(topic: &str) -> Option<(&'static str, Value)> {
             "sgim.InterestMap",
             json!({
                 "title": "sgim.InterestMap",
-                "description": "The interest map at an evaluation: per space, its regions (bounds in the space's units) and their interest per strategy",
+                "description": "The interest map at an evaluation: per space, its regions (bounds in the space's units) and their interest per strategy (in the order of `strategies`), and the mean interest of each strategy over the space's regions",
                 "type": "object",
                 "properties": {
                     "iteration": {"type": "integer"},
+                    "strategies": {"type": "array", "items": {"type": "string"}},
                     "spaces": {"type": "array", "items": {
                         "type": "object",
                         "properties": {
@@ -463,7 +527,7 @@ pub fn schema(topic: &str) -> Option<(&'static str, Value)> {
                                     "low": numbers(),
                                     "high": numbers(),
                                     "points": {"type": "integer"},
-                                    "interest": {"type": "object", "additionalProperties": {"type": "number"}},
+                                    "interest": {"type": "array", "items": {"type": "number"}},
                                 },
                                 "required": ["low", "high", "points", "interest"],
                             }},
@@ -471,7 +535,7 @@ pub fn schema(topic: &str) -> Option<(&'static str, Value)> {
                         "required": ["space", "region_count", "mean_interest", "regions"],
                     }},
                 },
-                "required": ["iteration", "spaces"],
+                "required": ["iteration", "strategies", "spaces"],
             }),
         ),
         TEACHER_REQUESTS => (
@@ -513,4 +577,43 @@ pub fn schema(topic: &str) -> Option<(&'static str, Value)> {
         _ => return None,
     };
     Some(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dec5(v: f64) -> String {
+        let mut b = Vec::new();
+        write_dec5(&mut b, v).unwrap();
+        String::from_utf8(b).unwrap()
+    }
+
+    #[test]
+    fn five_decimals_trimmed() {
+        assert_eq!(dec5(0.0), "0");
+        assert_eq!(dec5(-0.0), "0");
+        assert_eq!(dec5(1.0), "1");
+        assert_eq!(dec5(-1.0), "-1");
+        assert_eq!(dec5(0.25), "0.25");
+        assert_eq!(dec5(-0.467488), "-0.46749");
+        assert_eq!(dec5(0.000004), "0");
+        assert_eq!(dec5(0.000006), "0.00001");
+        assert_eq!(dec5(-0.000006), "-0.00001");
+        assert_eq!(dec5(123.456789), "123.45679");
+        assert_eq!(dec5(0.1 + 0.2), "0.3");
+        assert_eq!(dec5(f64::NAN), "null");
+        assert_eq!(dec5(f64::INFINITY), "null");
+        assert_eq!(dec5(1e300), "1e+300");
+    }
+
+    #[test]
+    fn every_written_number_parses_back_within_half_a_unit() {
+        let mut x = 0.123_456_789_f64;
+        for _ in 0..10_000 {
+            x = (x * 7919.0 + 0.31).fract() * 20.0 - 10.0;
+            let back: f64 = dec5(x).parse().unwrap();
+            assert!((back - x).abs() <= 0.5e-5 + 1e-12, "{x} -> {back}");
+        }
+    }
 }

@@ -41,7 +41,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::sync::mpsc::{channel, sync_channel, Receiver, Sender, SyncSender};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use thiserror::Error;
@@ -251,10 +251,23 @@ impl Sink {
         Ok(())
     }
 
-    fn write<T: Serialize>(&mut self, topic: &str, t_ns: u64, msg: &T) -> Result<(), RecordError> {
+    /// Writes a message: coordinates to five decimals (`short`, the 3D channels), or every
+    /// number in full (evaluations).
+    fn write<T: Serialize>(
+        &mut self,
+        topic: &str,
+        t_ns: u64,
+        msg: &T,
+        short: bool,
+    ) -> Result<(), RecordError> {
         let mut buf = std::mem::take(&mut self.buf);
         buf.clear();
-        let r = serde_json::to_writer(&mut buf, msg)
+        let encoded = if short {
+            messages::to_writer(&mut buf, msg)
+        } else {
+            serde_json::to_writer(&mut buf, msg)
+        };
+        let r = encoded
             .map_err(|e| mcap_err(&self.path, e))
             .and_then(|()| self.write_raw(topic, t_ns, &buf));
         self.buf = buf;
@@ -357,7 +370,7 @@ impl Batch {
         let start = self.data.len();
         // Writing JSON into a Vec fails only for maps with non-string keys, which no message
         // has: such a message would be dropped, never half-written.
-        if serde_json::to_writer(&mut self.data, msg).is_ok() {
+        if messages::to_writer(&mut self.data, msg).is_ok() {
             self.entries.push(Entry::Msg {
                 topic,
                 t,
@@ -428,7 +441,8 @@ impl Encoder {
                 outcomes: messages::OutcomesMsg(&final_outcomes),
                 goal_distance: v
                     .goal
-                    .and_then(|(s, g)| messages::goal_distance(&self.world, v.episode, s, g)),
+                    .and_then(|(s, g)| messages::goal_distance(&self.world, v.episode, s, g))
+                    .map(|d| d as f32),
                 collided: v.episode.collided(),
             },
         );
@@ -487,8 +501,8 @@ impl Track {
         }
     }
 
-    fn write(&mut self, batch: Batch) -> Result<(), RecordError> {
-        for e in batch.entries {
+    fn write(&mut self, batch: &mut Batch) -> Result<(), RecordError> {
+        for e in batch.entries.drain(..) {
             match e {
                 Entry::Msg {
                     topic,
@@ -539,15 +553,17 @@ impl Track {
             scene::TABLE,
             t,
             &scene.table_update(t, &view(job, &initial, None, &[])),
+            true,
         )?;
         scene.pose(arm, &arm.spec().start);
-        self.sink.write(scene::TF, t, &scene.transforms(t))?;
-        self.sink.write(scene::ARM, t, &scene.arm_update(t, held))?;
+        self.sink.write(scene::TF, t, &scene.transforms(t), true)?;
+        self.sink
+            .write(scene::ARM, t, &scene.arm_update(t, held), true)?;
         for (k, trace) in traces.iter().enumerate() {
             for q in trace {
                 t += dt;
                 scene.pose(arm, q);
-                self.sink.write(scene::TF, t, &scene.transforms(t))?;
+                self.sink.write(scene::TF, t, &scene.transforms(t), true)?;
             }
             let Some(step) = episode.steps.get(k) else {
                 break;
@@ -562,12 +578,14 @@ impl Track {
                 _ => {}
             }
             if held != before {
-                self.sink.write(scene::ARM, t, &scene.arm_update(t, held))?;
+                self.sink
+                    .write(scene::ARM, t, &scene.arm_update(t, held), true)?;
             }
             self.sink.write(
                 scene::TABLE,
                 t,
                 &scene.table_update(t, &view(job, &step.objects, held, &touches)),
+                true,
             )?;
         }
         self.traced += 1;
@@ -583,8 +601,9 @@ impl Track {
                 coverage: messages::errors_map(&e.coverage),
                 execution: messages::errors_map(&e.execution),
             },
+            false,
         )?;
-        self.sink.write(messages::INTEREST_MAP, e.t, &e.map)
+        self.sink.write(messages::INTEREST_MAP, e.t, &e.map, false)
     }
 }
 
@@ -602,14 +621,24 @@ fn learner_topics(with_scene: bool) -> Vec<&'static str> {
     t
 }
 
-fn write_loop(mut track: Track, rx: Receiver<Batch>) -> Result<RecordSummary, RecordError> {
+fn write_loop(
+    mut track: Track,
+    rx: Receiver<Batch>,
+    recycle: Sender<Batch>,
+) -> Result<RecordSummary, RecordError> {
     let mut result = Ok(());
     // On an error, keep draining the channel so that the learner never blocks on a full queue;
     // the error comes back from `finish`.
-    for batch in rx {
+    for mut batch in rx {
         if result.is_ok() {
-            result = track.write(batch);
+            result = track.write(&mut batch);
         }
+        // Emptied batches go back to the learner's side: its buffers are reused, never
+        // allocated (and their pages faulted in) again.
+        batch.data.clear();
+        batch.entries.clear();
+        batch.episodes = 0;
+        let _ = recycle.send(batch);
     }
     result?;
     let traced = track.traced;
@@ -621,6 +650,7 @@ pub struct Recorder {
     path: PathBuf,
     encoder: Encoder,
     tx: Option<SyncSender<Batch>>,
+    recycled: Receiver<Batch>,
     thread: Option<JoinHandle<Result<RecordSummary, RecordError>>>,
     log: Arc<Mutex<Vec<Exchange>>>,
     pending: Batch,
@@ -657,9 +687,10 @@ impl Recorder {
         let sink = Sink::create(path, &learner_topics(with_scene), md)?;
         let track = Track::new(sink, world.clone(), config.trace_every);
         let (tx, rx) = sync_channel(QUEUE);
+        let (recycle, recycled) = channel();
         let thread = std::thread::Builder::new()
             .name("sgim-record".into())
-            .spawn(move || write_loop(track, rx))
+            .spawn(move || write_loop(track, rx, recycle))
             .map_err(|e| RecordError::Thread {
                 file: path.to_path_buf(),
                 message: e.to_string(),
@@ -668,6 +699,7 @@ impl Recorder {
             path: path.to_path_buf(),
             encoder: Encoder::new(world.clone(), config.trace_every),
             tx: Some(tx),
+            recycled,
             thread: Some(thread),
             log: Arc::new(Mutex::new(Vec::new())),
             pending: Batch::default(),
@@ -689,7 +721,8 @@ impl Recorder {
     }
 
     fn flush(&mut self) {
-        let batch = std::mem::take(&mut self.pending);
+        let fresh = self.recycled.try_recv().unwrap_or_default();
+        let batch = std::mem::replace(&mut self.pending, fresh);
         // A closed channel means the thread stopped on an error, which `finish` returns.
         if let Some(tx) = &self.tx {
             if tx.send(batch).is_err() {
@@ -824,18 +857,17 @@ pub fn snapshot(
                         .map(|&v| v as f32)
                         .collect(),
                     points: r.len(),
-                    interest: strategies
-                        .iter()
-                        .enumerate()
-                        .map(|(i, st)| (st.name.clone(), r.interest(i) as f32))
+                    interest: (0..strategies.len())
+                        .map(|i| r.interest(i) as f32)
                         .collect(),
                 })
                 .collect();
             let n = regions.len().max(1) as f64;
             let mean_interest = strategies
                 .iter()
-                .map(|st| {
-                    let sum: f64 = regions.iter().map(|r| r.interest[&st.name] as f64).sum();
+                .enumerate()
+                .map(|(i, st)| {
+                    let sum: f64 = regions.iter().map(|r| r.interest[i] as f64).sum();
                     (st.name.clone(), sum / n)
                 })
                 .collect();
@@ -847,7 +879,11 @@ pub fn snapshot(
             }
         })
         .collect();
-    InterestMapMsg { iteration, spaces }
+    InterestMapMsg {
+        iteration,
+        strategies: strategies.iter().map(|s| s.name.clone()).collect(),
+        spaces,
+    }
 }
 
 /// Records one action of a setup, executed from the reset state, with its 3D replay when the
@@ -889,7 +925,7 @@ pub fn record_action(
         &[],
         &mut batch,
     );
-    track.write(batch)?;
+    track.write(&mut batch)?;
     let traced = track.traced;
     let summary = track.sink.finish(traced)?;
     Ok((episode, summary))

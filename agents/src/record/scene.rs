@@ -12,9 +12,9 @@
 //!
 //! Geometry comes from the arm's own description (its chain, capsules, boxes and body), so another
 //! robot's URDF and setup replay with no code of their own. Coordinates are written to five
-//! decimals (10 micrometres): far finer than a picture needs, and short.
+//! decimals (10 micrometres, [`super::messages::Dec5Formatter`]): far finer than a picture
+//! needs, and short.
 
-use super::messages::dec5;
 use common::embodiment::YumiArm;
 use common::robot::Frame;
 use common::table::TableConfig;
@@ -51,11 +51,7 @@ pub struct Vec3 {
 
 impl Vec3 {
     fn new(x: f64, y: f64, z: f64) -> Vec3 {
-        Vec3 {
-            x: dec5(x),
-            y: dec5(y),
-            z: dec5(z),
-        }
+        Vec3 { x, y, z }
     }
     fn of(v: &Vector3<f64>) -> Vec3 {
         Vec3::new(v.x, v.y, v.z)
@@ -79,10 +75,10 @@ impl Quat {
     };
     fn of(q: &UnitQuaternion<f64>) -> Quat {
         Quat {
-            x: dec5(q.i),
-            y: dec5(q.j),
-            z: dec5(q.k),
-            w: dec5(q.w),
+            x: q.i,
+            y: q.j,
+            z: q.k,
+            w: q.w,
         }
     }
     fn of_matrix(m: &Matrix3<f64>) -> Quat {
