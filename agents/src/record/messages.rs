@@ -39,12 +39,17 @@ pub fn write_dec5<W: ?Sized + std::io::Write>(w: &mut W, v: f64) -> std::io::Res
     if !v.is_finite() {
         return w.write_all(b"null");
     }
-    let scaled = (v * 1e5).round();
+    let scaled = v * 1e5;
     if scaled.abs() >= 1e15 {
         use serde_json::ser::Formatter;
         return serde_json::ser::CompactFormatter.write_f64(w, v);
     }
-    let n = scaled as i64;
+    // Half away from zero by truncation: `f64::round` is a libm call on the default x86 target.
+    let n = if scaled >= 0.0 {
+        (scaled + 0.5) as i64
+    } else {
+        (scaled - 0.5) as i64
+    };
     let u = n.unsigned_abs();
     let (int, frac) = (u / 100_000, u % 100_000);
     let mut buf = [0u8; 32];
@@ -149,6 +154,14 @@ pub struct NewOutcomesMsg<'a> {
     pub now: &'a Outcomes,
 }
 
+impl NewOutcomesMsg<'_> {
+    fn is_empty(&self) -> bool {
+        self.now
+            .iter()
+            .all(|(s, o)| self.before.and_then(|b| b.get(s)) == Some(o))
+    }
+}
+
 impl Serialize for NewOutcomesMsg<'_> {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeMap;
@@ -200,6 +213,7 @@ pub struct StepMsg<'a> {
     /// Why the step reached nothing; the steps after a cancelled one are cancelled (`earlier`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cancelled: Option<&'static str>,
+    #[serde(skip_serializing_if = "NewOutcomesMsg::is_empty")]
     pub new_outcomes: NewOutcomesMsg<'a>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lost_outcomes: Option<LostMsg<'a>>,
@@ -469,7 +483,7 @@ pub fn schema(topic: &str) -> Option<(&'static str, Value)> {
                     "procedure": procedure_schema(),
                     "steps": {"type": "array", "items": {
                         "type": "object",
-                        "description": "One step per primitive. touch, effect, cancelled and lost_outcomes are absent when there was none. new_outcomes: the outcomes this step reached or changed; the outcomes after a step are those after the step before, updated with its new_outcomes, less its lost_outcomes (a cancelled step reaches nothing)",
+                        "description": "One step per primitive. touch, effect, cancelled, new_outcomes and lost_outcomes are absent when there was none. new_outcomes: the outcomes this step reached or changed; the outcomes after a step are those after the step before, updated with its new_outcomes, less its lost_outcomes (a cancelled step reaches nothing)",
                         "properties": {
                             "touch": numbers(),
                             "effect": {"type": "string"},
@@ -477,7 +491,6 @@ pub fn schema(topic: &str) -> Option<(&'static str, Value)> {
                             "new_outcomes": {"type": "object", "additionalProperties": numbers()},
                             "lost_outcomes": {"type": "array", "items": {"type": "string"}},
                         },
-                        "required": ["new_outcomes"],
                     }},
                     "outcomes": {
                         "type": "object",

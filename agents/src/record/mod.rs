@@ -19,8 +19,9 @@
 //! The learner's loop does no I/O here. [`Recorder`] writes each episode's JSON into an
 //! in-memory batch while the episode is still in the learner's cache (a few microseconds), and
 //! hands full batches to a writer thread that compresses, writes and replays the traced
-//! episodes in 3D. Handing over the episode reports themselves was measured to cost the writer
-//! four times more: reading another core's fresh data is slow (docs/records.md). Teacher
+//! episodes in 3D. Handing over the episode reports themselves was measured to cost 40 % more
+//! CPU: the writer then reads another core's fresh data and frees its allocations
+//! (docs/records.md). Teacher
 //! exchanges are caught by wrapping the run's teachers ([`Recorder::teachers`]), so the learner
 //! knows nothing of the record.
 
@@ -49,9 +50,10 @@ use thiserror::Error;
 /// Bumped whenever a channel's message layout changes.
 pub const FORMAT_VERSION: u32 = 1;
 
-/// The 3D replay's default: one episode in 500 (50 of a 25,000-iteration run; see
-/// docs/records.md for the measured sizes and costs).
-pub const DEFAULT_TRACE_EVERY: usize = 500;
+/// The 3D replay's default: one episode in 1,000 (25 of a 25,000-iteration run, 10 of each
+/// quickstart run). Replays are a third of a record's bytes at one in 500; see docs/records.md
+/// for the measured sizes and costs.
+pub const DEFAULT_TRACE_EVERY: usize = 1000;
 
 /// Episodes handed to the writer thread at once: waking a thread costs tens of microseconds on a
 /// busy machine (measured: 35 us per episode when each was sent alone), a batch pays it once.
@@ -386,8 +388,6 @@ impl Batch {
 /// The learner's side: the simulated clock and the episodes' encoding.
 struct Encoder {
     world: World,
-    /// (name, kind) of the learner's strategies, by index.
-    strategies: Vec<(String, StrategyKind)>,
     /// Whether traced episodes are replayed (a YuMi world and `trace_every > 0`).
     replays: bool,
     trace_every: usize,
@@ -406,7 +406,6 @@ impl Encoder {
         Encoder {
             replays: yumi.is_some() && trace_every > 0,
             world,
-            strategies: Vec::new(),
             trace_every,
             clock_ns: 0,
             primitive_ns,
@@ -653,6 +652,8 @@ pub struct Recorder {
     recycled: Receiver<Batch>,
     thread: Option<JoinHandle<Result<RecordSummary, RecordError>>>,
     log: Arc<Mutex<Vec<Exchange>>>,
+    /// (name, kind) of the learner's strategies, by index.
+    strategies: Vec<(String, StrategyKind)>,
     pending: Batch,
     busy: std::time::Duration,
 }
@@ -702,6 +703,7 @@ impl Recorder {
             recycled,
             thread: Some(thread),
             log: Arc::new(Mutex::new(Vec::new())),
+            strategies: Vec::new(),
             pending: Batch::default(),
             busy: std::time::Duration::ZERO,
         })
@@ -733,7 +735,7 @@ impl Recorder {
 
     /// Names the learner's strategies (before its first episode).
     pub fn start(&mut self, learner: &Learner) {
-        self.encoder.strategies = learner
+        self.strategies = learner
             .strategies()
             .iter()
             .map(|s| (s.name.clone(), s.kind))
@@ -744,22 +746,22 @@ impl Recorder {
     pub fn episode(&mut self, report: &EpisodeReport) {
         let start = std::time::Instant::now();
         let exchanges = std::mem::take(&mut *self.log.lock().unwrap_or_else(|p| p.into_inner()));
-        let (name, kind) = self
-            .encoder
-            .strategies
-            .get(report.strategy)
-            .map_or((None, StrategyKind::AutonomousAction), |(n, k)| {
-                (Some(n.clone()), *k)
-            });
-        let name = name.unwrap_or_else(|| report.strategy.to_string());
+        let unknown;
+        let (name, kind) = match self.strategies.get(report.strategy) {
+            Some((n, k)) => (n.as_str(), *k),
+            None => {
+                unknown = report.strategy.to_string();
+                (unknown.as_str(), StrategyKind::AutonomousAction)
+            }
+        };
         let teacher = match kind {
-            StrategyKind::MimicAction(_) | StrategyKind::MimicProcedure(_) => Some(name.as_str()),
+            StrategyKind::MimicAction(_) | StrategyKind::MimicProcedure(_) => Some(name),
             _ => None,
         };
         let v = EpisodeView {
             iteration: report.iteration,
             goal: Some((report.space, &report.goal)),
-            strategy: &name,
+            strategy: name,
             kind: kind_name(kind),
             teacher,
             teacher_failed: report.teacher_failed.as_deref(),
