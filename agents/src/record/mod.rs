@@ -2,8 +2,8 @@
 //! rather than reading it.
 //!
 //! Channels (JSON messages, a jsonschema per channel, zstd chunks):
-//! - `/episodes`: every episode's goal, space, strategy, teacher, primitives, procedure and
-//!   every step's touch, effect, objects and outcomes;
+//! - `/episodes`: every episode's goal, space, strategy, teacher, primitives, procedure, every
+//!   step's touch, effect and the outcomes it reached or changed, and what the action reached;
 //! - `/evaluation`: the coverage and execution errors at every evaluation, overall and per space;
 //! - `/interest_map`: a snapshot of the interest map at every evaluation (regions, their bounds
 //!   and their interest per strategy);
