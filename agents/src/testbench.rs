@@ -74,7 +74,8 @@ impl Testbench {
         let pair = |rng: &mut common::Rng, point: &mut dyn FnMut(&mut common::Rng) -> [f64; 2]| {
             (0..10_000).find_map(|_| {
                 let (b, g) = (point(rng), point(rng));
-                (dist(b, g) >= r2 && (dist(b, objects[1]) >= r2 || dist(g, objects[0]) >= r2)).then_some((b, g))
+                (dist(b, g) >= r2 && (dist(b, objects[1]) >= r2 || dist(g, objects[0]) >= r2))
+                    .then_some((b, g))
             })
         };
         let crowded = |space| TestbenchError::Crowded {

@@ -148,7 +148,10 @@ pub fn read(
             if !header.compression.is_empty() {
                 return Err(mcap_err(
                     path,
-                    format!("a chunk is compressed ({}): datasets are read uncompressed only", header.compression),
+                    format!(
+                        "a chunk is compressed ({}): datasets are read uncompressed only",
+                        header.compression
+                    ),
                 ));
             }
         }
@@ -236,7 +239,11 @@ fn check(
         values_ok(*s, g, &format!("subgoal {k}"))?;
     }
     if m.len == 0 || m.len > u32::MAX as usize {
-        return Err(bad(format!("a procedure's action has 1 to {} primitives, not {}", u32::MAX, m.len)));
+        return Err(bad(format!(
+            "a procedure's action has 1 to {} primitives, not {}",
+            u32::MAX,
+            m.len
+        )));
     }
     let mut outcomes = Outcomes::default();
     for (s, v) in &m.outcomes {

@@ -10,7 +10,7 @@ use common::{Setup, Space};
 use rand::Rng;
 use std::path::Path;
 use std::sync::OnceLock;
-use teachers::{Built, BuildError, Teachers};
+use teachers::{BuildError, Built, Teachers};
 
 fn setup_path(name: &str) -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../configs/setups/{name}.toml"))
