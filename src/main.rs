@@ -35,6 +35,14 @@ enum Command {
     Record(commands::record::Args),
     /// The paper's figures and tables from a run's or an experiment's folder (PNG, SVG, HTML).
     Report(commands::report::Args),
+    /// The fleet's broker: teacher registry, request router, dataset store (a zenoh router).
+    Broker(commands::broker::Args),
+    /// Serves a setup's teachers to the fleet.
+    Teacher(commands::teacher::Args),
+    /// One learner of the fleet, with the same outputs as `sgim run`.
+    Agent(commands::agent::Args),
+    /// Starts every process of a fleet file on this machine and stops them at the end.
+    Fleet(commands::fleet::Args),
 }
 
 fn main() -> ExitCode {
@@ -48,6 +56,10 @@ fn main() -> ExitCode {
         Command::Experiment(a) => commands::experiment::run(a),
         Command::Record(a) => commands::record::run(a),
         Command::Report(a) => commands::report::run(a),
+        Command::Broker(a) => commands::broker::run(a),
+        Command::Teacher(a) => commands::teacher::run(a),
+        Command::Agent(a) => commands::agent::run(a),
+        Command::Fleet(a) => commands::fleet::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

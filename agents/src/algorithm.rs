@@ -131,6 +131,10 @@ pub struct AlgorithmConfig {
     /// learner does not learn.
     #[serde(default)]
     pub preload_action_teachers: bool,
+    /// A cost per teacher name, instead of its kind's (the fleet's live-transfer teacher has its
+    /// own).
+    #[serde(default)]
+    pub teacher_costs: std::collections::BTreeMap<String, f64>,
     #[serde(default)]
     pub params: LearnerParams,
 }
@@ -202,6 +206,9 @@ impl AlgorithmConfig {
         pos("costs.autonomous", p.costs.autonomous)?;
         pos("costs.procedure_teacher", p.costs.procedure_teacher)?;
         pos("costs.action_teacher", p.costs.action_teacher)?;
+        for (name, c) in &self.teacher_costs {
+            config::positive(file, &format!("teacher_costs.{name}"), *c)?;
+        }
         for (f, v) in [
             ("action_noise", p.action_noise),
             ("procedure_noise", p.procedure_noise),

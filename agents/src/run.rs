@@ -68,7 +68,27 @@ pub fn run(
     transfer: Option<&[TransferRecord]>,
     progress: &mut dyn FnMut(usize),
 ) -> Result<RunOutput, LearnerError> {
-    run_inner(ctx, spec, transfer, progress, None)
+    run_hooked(
+        ctx,
+        spec,
+        transfer,
+        &mut progress_hook(spec, progress),
+        None,
+    )
+}
+
+/// A hook that reports progress every 100 iterations and never stops the run.
+fn progress_hook<'a>(
+    spec: &RunSpec,
+    progress: &'a mut dyn FnMut(usize),
+) -> impl FnMut(&Learner, usize) -> bool + 'a {
+    let n = spec.iterations;
+    move |_, it| {
+        if it.is_multiple_of(100) || it == n {
+            progress(it);
+        }
+        true
+    }
 }
 
 /// [`run`], recording every episode, evaluation, interest-map snapshot and teacher exchange in
@@ -80,7 +100,13 @@ pub fn run_recorded(
     progress: &mut dyn FnMut(usize),
     recorder: &mut Recorder,
 ) -> Result<RunOutput, LearnerError> {
-    run_inner(ctx, spec, transfer, progress, Some(recorder))
+    run_hooked(
+        ctx,
+        spec,
+        transfer,
+        &mut progress_hook(spec, progress),
+        Some(recorder),
+    )
 }
 
 /// What the record needs to know of a run.
@@ -95,11 +121,14 @@ pub fn record_meta(ctx: &RunContext, spec: &RunSpec) -> RunMeta {
     }
 }
 
-fn run_inner(
+/// The run itself. `hook` sees the learner after every iteration (a fleet agent publishes its new
+/// procedure records from there) and stops the run by returning false: the run then ends at that
+/// iteration, evaluated, with its outputs complete for the iterations done.
+pub fn run_hooked(
     ctx: &RunContext,
     spec: &RunSpec,
     transfer: Option<&[TransferRecord]>,
-    progress: &mut dyn FnMut(usize),
+    hook: &mut dyn FnMut(&Learner, usize) -> bool,
     mut recorder: Option<&mut Recorder>,
 ) -> Result<RunOutput, LearnerError> {
     let start = Instant::now();
@@ -137,6 +166,7 @@ fn run_inner(
             executions.push((it, execution));
         };
     evaluate(&learner, 0, &mut eval_rng, recorder.as_deref_mut());
+    let mut done = 0;
     for it in 1..=spec.iterations {
         if let Some(report) = learner.step()? {
             choices.push((
@@ -148,11 +178,13 @@ fn run_inner(
                 r.episode(&report);
             }
         }
-        if it % every == 0 || it == spec.iterations {
+        done = it;
+        let go_on = hook(&learner, it);
+        if it % every == 0 || it == spec.iterations || !go_on {
             evaluate(&learner, it, &mut eval_rng, recorder.as_deref_mut());
         }
-        if it % 100 == 0 || it == spec.iterations {
-            progress(it);
+        if !go_on {
+            break;
         }
     }
     let (hierarchy, sizes) = evaluation::routes(&learner, &ctx.testbench.goals);
@@ -161,7 +193,7 @@ fn run_inner(
         algorithm: spec.algorithm.name.clone(),
         run: spec.run,
         seed: spec.seed,
-        iterations: spec.iterations,
+        iterations: done,
         setup: ctx.setup.name.clone(),
         evaluations,
         executions,
@@ -261,4 +293,70 @@ pub fn write_outputs(dir: &Path, runs: &[RunOutput]) -> std::io::Result<()> {
         std::fs::write(dir.join(name), text)?;
     }
     Ok(())
+}
+
+/// Why a run in its folder failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Learner(#[from] LearnerError),
+    #[error(transparent)]
+    Record(#[from] crate::record::RecordError),
+    #[error("writing {path}: {source}")]
+    Io {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// A run with its outputs in `dir`, as `sgim run` and a fleet agent write them: the CSV files,
+/// run.mcap (unless `record` is `None`) and summary.json, whose object is returned (the caller
+/// may add fields and write it again).
+pub fn run_into_folder(
+    dir: &Path,
+    ctx: &RunContext,
+    spec: &RunSpec,
+    transfer: Option<&[TransferRecord]>,
+    record: Option<&crate::record::RecordConfig>,
+    hook: &mut dyn FnMut(&Learner, usize) -> bool,
+) -> Result<(RunOutput, Value), RunError> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| RunError::Io { path, source }
+    };
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let (out, record) = match record {
+        Some(config) if config.enabled => {
+            let mut recorder = Recorder::create(
+                &dir.join("run.mcap"),
+                ctx.setup.world(),
+                &record_meta(ctx, spec),
+                config,
+            )?;
+            let out = run_hooked(ctx, spec, transfer, hook, Some(&mut recorder))?;
+            (out, Some(recorder.finish()?))
+        }
+        _ => (run_hooked(ctx, spec, transfer, hook, None)?, None),
+    };
+    write_outputs(dir, std::slice::from_ref(&out)).map_err(io(dir))?;
+    let mut s = summary(&out);
+    if let Some(r) = &record {
+        s["record"] = json!({
+            "file": r.path,
+            "bytes": r.bytes,
+            "traced_episodes": r.traced_episodes,
+            "writer_cpu_seconds": r.writer_cpu_seconds,
+            "learner_seconds": r.learner_seconds,
+        });
+    }
+    write_summary(dir, &s)?;
+    Ok((out, s))
+}
+
+/// Writes summary.json into `dir`.
+pub fn write_summary(dir: &Path, summary: &Value) -> Result<(), RunError> {
+    let path = dir.join("summary.json");
+    let text = serde_json::to_string_pretty(summary).expect("a JSON value serialises");
+    std::fs::write(&path, text).map_err(|source| RunError::Io { path, source })
 }

@@ -96,9 +96,10 @@ pub fn strategies(
                     TeacherKind::Action => StrategyKind::MimicAction(i),
                     TeacherKind::Procedure => StrategyKind::MimicProcedure(i),
                 },
-                cost: match info.kind {
-                    TeacherKind::Action => c.action_teacher,
-                    TeacherKind::Procedure => c.procedure_teacher,
+                cost: match (algorithm.teacher_costs.get(&info.name), info.kind) {
+                    (Some(c), _) => *c,
+                    (None, TeacherKind::Action) => c.action_teacher,
+                    (None, TeacherKind::Procedure) => c.procedure_teacher,
                 },
                 domains: Some(info.domains.clone()),
             });

@@ -1,12 +1,17 @@
 //! One module per subcommand.
 
+pub mod agent;
+pub mod broker;
 pub mod experiment;
 pub mod explore;
 pub mod fk;
+pub mod fleet;
+pub mod net;
 pub mod progress;
 pub mod record;
 pub mod report;
 pub mod run;
+pub mod teacher;
 pub mod teachers;
 pub mod world;
 

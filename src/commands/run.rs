@@ -1,5 +1,5 @@
 use agents::algorithm::AlgorithmConfig;
-use agents::record::{RecordConfig, Recorder};
+use agents::record::RecordConfig;
 use agents::run::{self, RunContext, RunSpec};
 use agents::testbench::Testbench;
 use anyhow::{bail, Context, Result};
@@ -80,50 +80,28 @@ pub fn run(a: Args) -> Result<()> {
         &format!("{} seed {}", spec.algorithm.name, spec.seed),
         a.iterations,
     );
-    let mut on_progress = |d: usize| bar.set_position(d as u64);
-    let (out, record) = if a.no_record {
-        let out = run::run(&ctx, &spec, transfer.as_deref(), &mut on_progress)?;
-        (out, None)
-    } else {
-        std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-        let config = RecordConfig {
-            enabled: true,
-            trace_every: a.trace_every,
-        };
-        let mut recorder = Recorder::create(
-            &a.out.join("run.mcap"),
-            ctx.setup.world(),
-            &run::record_meta(&ctx, &spec),
-            &config,
-        )?;
-        let out = run::run_recorded(
-            &ctx,
-            &spec,
-            transfer.as_deref(),
-            &mut on_progress,
-            &mut recorder,
-        )?;
-        (out, Some(recorder.finish()?))
+    let record = RecordConfig {
+        enabled: !a.no_record,
+        trace_every: a.trace_every,
     };
+    let n = a.iterations;
+    let mut hook = |_: &agents::learner::Learner, it: usize| {
+        if it.is_multiple_of(100) || it == n {
+            bar.set_position(it as u64);
+        }
+        true
+    };
+    let (out, mut summary) = run::run_into_folder(
+        &a.out,
+        &ctx,
+        &spec,
+        transfer.as_deref(),
+        Some(&record),
+        &mut hook,
+    )?;
     bar.finish_and_clear();
-    run::write_outputs(&a.out, std::slice::from_ref(&out))
-        .with_context(|| format!("writing {}", a.out.display()))?;
-    let mut summary = run::summary(&out);
     summary["peak_rss_mb"] = serde_json::json!(super::progress::peak_rss_mb());
-    if let Some(r) = &record {
-        summary["record"] = serde_json::json!({
-            "file": r.path,
-            "bytes": r.bytes,
-            "traced_episodes": r.traced_episodes,
-            "writer_cpu_seconds": r.writer_cpu_seconds,
-            "learner_seconds": r.learner_seconds,
-        });
-    }
-    std::fs::write(
-        a.out.join("summary.json"),
-        serde_json::to_string_pretty(&summary)?,
-    )
-    .with_context(|| format!("writing {}", a.out.display()))?;
+    run::write_summary(&a.out, &summary)?;
     if let Some(f) = &a.export_procedures {
         agents::transfer::write(f, &ctx.setup.name, ctx.setup.world(), &out.procedures)?;
     }

@@ -43,6 +43,16 @@ pub fn teacher_info(name: &str) -> Result<String, NameError> {
     Ok(format!("{ROOT}/teachers/{}/info", check_name(name)?))
 }
 
+/// A teacher's repertoire queryable (reply: Repertoire): `sgim/teachers/NAME/repertoire`.
+pub fn teacher_repertoire(name: &str) -> Result<String, NameError> {
+    Ok(format!("{ROOT}/teachers/{}/repertoire", check_name(name)?))
+}
+
+/// The broker's registry queryable (reply: TeacherList).
+pub fn broker_teachers() -> String {
+    format!("{ROOT}/broker/teachers")
+}
+
 /// The broker's routing queryable for demonstration requests.
 pub fn broker_demo() -> String {
     format!("{ROOT}/broker/demo")
@@ -64,6 +74,26 @@ pub fn dataset_query(learner: &str) -> Result<String, NameError> {
     Ok(format!("{ROOT}/broker/datasets/{}", check_name(learner)?))
 }
 
+/// Every dataset queryable key, for the broker's one queryable.
+pub fn all_dataset_queries() -> String {
+    format!("{ROOT}/broker/datasets/*")
+}
+
+/// The learner a key of the form `sgim/<middle>/LEARNER[/<suffix>]` names, if valid.
+pub fn learner_in<'a>(key: &'a str, middle: &str, suffix: &str) -> Option<&'a str> {
+    let rest = key
+        .strip_prefix(ROOT)?
+        .strip_prefix('/')?
+        .strip_prefix(middle)?;
+    let rest = rest.strip_prefix('/')?;
+    let name = if suffix.is_empty() {
+        rest
+    } else {
+        rest.strip_suffix(suffix)?.strip_suffix('/')?
+    };
+    check_name(name).ok()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -78,5 +108,17 @@ mod tests {
             assert!(teacher_demo(bad).is_err(), "{bad:?}");
         }
         assert!(check_name(&"x".repeat(65)).is_err());
+        assert_eq!(
+            learner_in("sgim/datasets/right/records", "datasets", "records"),
+            Some("right")
+        );
+        assert_eq!(
+            learner_in("sgim/broker/datasets/left", "broker/datasets", ""),
+            Some("left")
+        );
+        assert_eq!(
+            learner_in("sgim/datasets/a/b/records", "datasets", "records"),
+            None
+        );
     }
 }

@@ -21,6 +21,10 @@ pub enum Message {
     ProcedureRecords(ProcedureRecords),
     /// 5: a request for a learner's dataset from a sequence number on.
     DatasetQuery(DatasetQuery),
+    /// 6: the broker's registry: the live teachers.
+    TeacherList(TeacherList),
+    /// 7: a teacher's whole repertoire (the Teachers baseline preloads it).
+    Repertoire(Repertoire),
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -127,6 +131,19 @@ pub struct DatasetQuery {
     pub max_records: u32,
 }
 
+/// The live teachers the broker routes to, in name order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TeacherList {
+    pub teachers: Vec<TeacherAnnouncement>,
+}
+
+/// Every demonstration of a teacher's repertoire (request_id 0 in each).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Repertoire {
+    pub teacher: String,
+    pub demos: Vec<DemoReply>,
+}
+
 fn check_values(what: &str, space: Space, v: &[f64]) -> Result<(), WireError> {
     if v.len() != space.dims() {
         return Err(WireError::Dimensions {
@@ -154,43 +171,11 @@ impl Message {
     pub fn validate(&self) -> Result<(), WireError> {
         match self {
             Message::DemoRequest(r) => check_values("goal", r.space, &r.goal),
-            Message::DemoReply(r) => {
-                check_values("outcome", r.space, &r.outcome)?;
-                match &r.demo {
-                    DemoBody::Action {
-                        primitive_dim,
-                        params,
-                    } => {
-                        let d = *primitive_dim as usize;
-                        if d == 0 || params.is_empty() || params.len() % d != 0 {
-                            return Err(WireError::Invalid(format!(
-                                "action of {} parameters is not whole primitives of {d}",
-                                params.len()
-                            )));
-                        }
-                        if !params
-                            .iter()
-                            .all(|x| x.is_finite() && (-1.0..=1.0).contains(x))
-                        {
-                            return Err(WireError::NotFinite(
-                                "action parameters (or outside [-1, 1])".into(),
-                            ));
-                        }
-                        Ok(())
-                    }
-                    DemoBody::Procedure { spaces, subgoals } => check_procedure(spaces, subgoals),
-                }
-            }
+            Message::DemoReply(r) => r.validate(),
             Message::Error(_) | Message::DatasetQuery(_) => Ok(()),
-            Message::TeacherAnnouncement(a) => {
-                if a.domains.is_empty() {
-                    return Err(WireError::Invalid(format!(
-                        "teacher {} announces no domain",
-                        a.name
-                    )));
-                }
-                Ok(())
-            }
+            Message::TeacherAnnouncement(a) => a.validate(),
+            Message::TeacherList(l) => l.teachers.iter().try_for_each(|a| a.validate()),
+            Message::Repertoire(r) => r.demos.iter().try_for_each(|d| d.validate()),
             Message::ProcedureRecords(b) => {
                 for r in &b.records {
                     check_procedure(&r.spaces, &r.subgoals)?;
@@ -211,6 +196,36 @@ impl Message {
 }
 
 impl DemoReply {
+    /// Its outcome's and its demonstration's sizes and numbers.
+    pub fn validate(&self) -> Result<(), WireError> {
+        let r = self;
+        check_values("outcome", r.space, &r.outcome)?;
+        match &r.demo {
+            DemoBody::Action {
+                primitive_dim,
+                params,
+            } => {
+                let d = *primitive_dim as usize;
+                if d == 0 || params.is_empty() || params.len() % d != 0 {
+                    return Err(WireError::Invalid(format!(
+                        "action of {} parameters is not whole primitives of {d}",
+                        params.len()
+                    )));
+                }
+                if !params
+                    .iter()
+                    .all(|x| x.is_finite() && (-1.0..=1.0).contains(x))
+                {
+                    return Err(WireError::NotFinite(
+                        "action parameters (or outside [-1, 1])".into(),
+                    ));
+                }
+                Ok(())
+            }
+            DemoBody::Procedure { spaces, subgoals } => check_procedure(spaces, subgoals),
+        }
+    }
+
     /// The wire form of a teacher's demonstration.
     pub fn from_demo(request_id: u64, teacher: &str, demo: &Demo) -> DemoReply {
         let body = match demo {
@@ -257,6 +272,16 @@ impl DemoReply {
 }
 
 impl TeacherAnnouncement {
+    pub fn validate(&self) -> Result<(), WireError> {
+        if self.domains.is_empty() {
+            return Err(WireError::Invalid(format!(
+                "teacher {} announces no domain",
+                self.name
+            )));
+        }
+        Ok(())
+    }
+
     pub fn from_info(info: &TeacherInfo) -> TeacherAnnouncement {
         TeacherAnnouncement {
             name: info.name.clone(),

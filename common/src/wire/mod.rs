@@ -17,6 +17,9 @@ use thiserror::Error;
 
 /// Bumped whenever a message's layout changes.
 pub const PROTOCOL_VERSION: u16 = 1;
+/// The name under which the broker answers as a procedural teacher drawn from the other
+/// learners' live datasets.
+pub const LIVE_TRANSFER_TEACHER: &str = "LiveTransfer";
 /// Largest frame accepted (1 MiB); a dataset is sent in batches below it.
 pub const MAX_FRAME_BYTES: usize = 1 << 20;
 

@@ -1,0 +1,228 @@
+//! A learner agent of the fleet (`sgim agent`): the same run as `sgim run` (same learner, same
+//! outputs in its folder), with its teachers reached through the broker, its procedure records
+//! published as it learns, and for SGIM-TL its transferred dataset fetched from the broker before
+//! its first iteration.
+//!
+//! The evaluation's testbench is built from the setup's teachers in this process, exactly as
+//! `sgim run` builds it, so that a fleet run and a one-process run are measured on the same goals;
+//! the learner itself only ever asks the remote teachers.
+
+use crate::dataset::{self, DatasetPublisher};
+use crate::error::FleetError;
+use crate::remote_teacher::{RemoteTeacher, RequestStats};
+use crate::teacher_server::fleet_name;
+use agents::algorithm::AlgorithmConfig;
+use agents::learner::Learner;
+use agents::record::RecordConfig;
+use agents::run::{self, RunContext, RunSpec};
+use agents::testbench::Testbench;
+use common::teacher::{Teacher, TeacherInfo, TeacherKind};
+use common::wire::LIVE_TRANSFER_TEACHER;
+use common::Setup;
+use serde_json::{json, Value};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use thiserror::Error;
+use zenoh::Session;
+
+/// Everything an agent is told (the `sgim agent` flags).
+#[derive(Debug, Clone)]
+pub struct AgentSpec {
+    /// The learner's name in the fleet (its dataset's name).
+    pub name: String,
+    pub setup: PathBuf,
+    /// A shipped algorithm's name or an algorithm file.
+    pub algorithm: String,
+    pub iterations: usize,
+    pub seed: u64,
+    pub evaluate_every: usize,
+    pub execution_sample: usize,
+    /// SGIM-TL: the learner whose dataset the broker hands over at start.
+    pub transfer_from: Option<String>,
+    /// Ask the broker's live-transfer teacher (other learners' datasets) too.
+    pub live_transfer: bool,
+    /// Its strategy cost (default: the algorithm's procedural-teacher cost).
+    pub live_transfer_cost: Option<f64>,
+    /// Publish new procedure records every N iterations.
+    pub publish_every: usize,
+    pub timeouts: Timeouts,
+    /// Records per dataset batch fetched at start.
+    pub dataset_batch: u32,
+    pub record: RecordConfig,
+    pub out: PathBuf,
+}
+
+/// How long an agent waits for each kind of answer (docs/protocol.md, "Timeouts").
+#[derive(Debug, Clone, Copy)]
+pub struct Timeouts {
+    pub demo: Duration,
+    pub dataset: Duration,
+    pub repertoire: Duration,
+}
+
+impl Default for Timeouts {
+    fn default() -> Self {
+        Timeouts {
+            demo: Duration::from_millis(200),
+            dataset: Duration::from_secs(2),
+            repertoire: Duration::from_secs(2),
+        }
+    }
+}
+
+#[derive(Debug, Error)]
+pub enum AgentError {
+    #[error(transparent)]
+    Fleet(#[from] FleetError),
+    #[error(transparent)]
+    Config(#[from] common::ConfigError),
+    #[error(transparent)]
+    Teachers(#[from] teachers::BuildError),
+    #[error(transparent)]
+    Testbench(#[from] agents::testbench::TestbenchError),
+    #[error(transparent)]
+    Run(#[from] run::RunError),
+    #[error("{0}")]
+    Spec(String),
+}
+
+/// Runs the agent to its last iteration, or until `stop` is set (SIGINT/SIGTERM): the outputs
+/// are then complete for the iterations done. Returns summary.json's object.
+pub fn run_agent(
+    session: &Session,
+    spec: &AgentSpec,
+    stop: &AtomicBool,
+) -> Result<Value, AgentError> {
+    common::wire::keys::check_name(&spec.name).map_err(FleetError::from)?;
+    let setup = Setup::load(&spec.setup)?;
+    let mut algorithm = AlgorithmConfig::resolve(&spec.algorithm)?;
+    match (algorithm.transfer, &spec.transfer_from) {
+        (true, None) => {
+            return Err(AgentError::Spec(format!(
+                "algorithm {} needs --transfer-from LEARNER",
+                algorithm.name
+            )))
+        }
+        (false, Some(_)) => {
+            return Err(AgentError::Spec(format!(
+                "algorithm {} does not use a transferred dataset: drop --transfer-from",
+                algorithm.name
+            )))
+        }
+        _ => {}
+    }
+    if spec.iterations == 0 || spec.evaluate_every == 0 || spec.publish_every == 0 {
+        return Err(AgentError::Spec(
+            "--iterations, --evaluate-every and --publish-every must be at least 1".into(),
+        ));
+    }
+    let world = setup.world().clone();
+
+    // The evaluation's fixture, as `sgim run` builds it.
+    let local = teachers::build_teachers(&setup)?;
+    let testbench = Arc::new(Testbench::build(&setup, &local)?);
+
+    let stats = Arc::new(RequestStats::default());
+    let remote = |info: TeacherInfo, fleet_name: String| -> Arc<dyn Teacher> {
+        Arc::new(RemoteTeacher::new(
+            info,
+            fleet_name,
+            session.clone(),
+            &spec.name,
+            &world,
+            spec.timeouts.demo,
+            spec.timeouts.repertoire,
+            stats.clone(),
+        ))
+    };
+    // The setup's teachers, as the learner knows them: asked by name through the broker.
+    let mut remote_teachers: Vec<Arc<dyn Teacher>> = local
+        .iter()
+        .map(|t| remote(t.info().clone(), fleet_name(&setup.name, &t.info().name)))
+        .collect();
+    if spec.live_transfer {
+        remote_teachers.push(remote(
+            TeacherInfo {
+                name: LIVE_TRANSFER_TEACHER.into(),
+                kind: TeacherKind::Procedure,
+                domains: world.spaces().to_vec(),
+            },
+            LIVE_TRANSFER_TEACHER.into(),
+        ));
+        if let Some(c) = spec.live_transfer_cost {
+            algorithm
+                .teacher_costs
+                .insert(LIVE_TRANSFER_TEACHER.into(), c);
+        }
+        algorithm.validate(&spec.setup)?;
+    }
+
+    let fetch_start = Instant::now();
+    let transfer = match &spec.transfer_from {
+        Some(from) => {
+            let msgs = dataset::fetch(session, from, spec.dataset_batch, spec.timeouts.dataset)?;
+            if msgs.is_empty() {
+                return Err(AgentError::Spec(format!(
+                    "the broker holds no record of learner `{from}`: is it in the fleet, and has it run?"
+                )));
+            }
+            Some(dataset::to_transfer(from, &msgs, &world)?)
+        }
+        None => None,
+    };
+    let fetch_seconds = fetch_start.elapsed().as_secs_f64();
+
+    let ctx = RunContext {
+        setup,
+        teachers: remote_teachers,
+        testbench,
+    };
+    let run_spec = RunSpec {
+        algorithm,
+        run: 0,
+        iterations: spec.iterations,
+        seed: spec.seed,
+        evaluate_every: spec.evaluate_every,
+        execution_sample: spec.execution_sample,
+    };
+    let mut publisher = DatasetPublisher::new(session, &spec.name, &ctx.setup.name)?;
+    let mut publish_error: Option<FleetError> = None;
+    let n = spec.iterations;
+    let mut hook = |learner: &Learner, it: usize| {
+        if it.is_multiple_of(spec.publish_every) || it == n {
+            if let Err(e) = publisher.publish(learner.memory().procedures()) {
+                // Kept going: the records stay in memory and go with the next batch.
+                tracing::warn!("{e}");
+                publish_error = Some(e);
+            }
+        }
+        if it.is_multiple_of(1000) {
+            tracing::info!("{}: iteration {it}", spec.name);
+        }
+        !stop.load(Ordering::Relaxed)
+    };
+    let (out, mut summary) = run::run_into_folder(
+        &spec.out,
+        &ctx,
+        &run_spec,
+        transfer.as_deref(),
+        Some(&spec.record),
+        &mut hook,
+    )?;
+    // The last records, if the last hook call could not send them.
+    publisher.publish(&out.procedures)?;
+    summary["fleet"] = json!({
+        "learner": spec.name,
+        "published_records": publisher.sent(),
+        "transfer_from": spec.transfer_from,
+        "transfer_fetch_seconds": fetch_seconds,
+        "live_transfer": spec.live_transfer,
+        "requests": stats.snapshot(),
+        "stopped_early": out.iterations < spec.iterations,
+        "last_publish_error": publish_error.map(|e| e.to_string()),
+    });
+    run::write_summary(&spec.out, &summary)?;
+    Ok(summary)
+}

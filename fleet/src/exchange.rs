@@ -1,0 +1,126 @@
+//! The few moves every fleet process makes with frames: decode a payload, reply to a query, ask
+//! and wait for one answer. Counting refusals is part of replying: every process reports them.
+
+use crate::error::FleetError;
+use common::wire::{self, ErrorCode, ErrorReply, Message, WireError};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+use zenoh::bytes::ZBytes;
+use zenoh::query::{Query, QueryTarget};
+use zenoh::{Session, Wait};
+
+/// A decoded and validated frame.
+pub fn decode(payload: Option<&ZBytes>) -> Result<Message, WireError> {
+    match payload {
+        None => Err(WireError::Truncated(0)),
+        Some(p) => wire::decode(&p.to_bytes()),
+    }
+}
+
+/// An Error message.
+pub fn refusal(request_id: u64, code: ErrorCode, message: impl Into<String>) -> Message {
+    Message::Error(ErrorReply {
+        request_id,
+        code,
+        message: message.into(),
+    })
+}
+
+/// Replies `m` to `query` on the query's key. A reply that cannot be encoded becomes an Internal
+/// error reply: a query is always answered.
+pub fn reply(query: &Query, m: &Message) {
+    let frame = match wire::encode(m) {
+        Ok(f) => f,
+        Err(e) => {
+            let id = request_id(m);
+            wire::encode(&refusal(id, ErrorCode::Internal, e.to_string()))
+                .expect("an error reply encodes")
+        }
+    };
+    if let Err(e) = query.reply(query.key_expr().clone(), frame).wait() {
+        tracing::warn!("replying on {}: {e}", query.key_expr());
+    }
+}
+
+/// The request id a message carries (0 for those without one).
+pub fn request_id(m: &Message) -> u64 {
+    match m {
+        Message::DemoRequest(r) => r.request_id,
+        Message::DemoReply(r) => r.request_id,
+        Message::Error(r) => r.request_id,
+        Message::DatasetQuery(r) => r.request_id,
+        _ => 0,
+    }
+}
+
+/// Counters of what a process served and refused, for its summary.
+#[derive(Debug, Default)]
+pub struct Counters {
+    pub served: AtomicU64,
+    pub refused: AtomicU64,
+}
+
+impl Counters {
+    pub fn serve(&self) {
+        self.served.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Counts and logs a refused input.
+    pub fn refuse(&self, what: &str, e: &dyn std::fmt::Display) {
+        self.refused.fetch_add(1, Ordering::Relaxed);
+        tracing::warn!("refused {what}: {e}");
+    }
+
+    pub fn get(&self) -> (u64, u64) {
+        (
+            self.served.load(Ordering::Relaxed),
+            self.refused.load(Ordering::Relaxed),
+        )
+    }
+}
+
+/// Sends `m` to the queryable of `key` and waits at most `timeout` for its first reply.
+pub fn ask(
+    session: &Session,
+    key: &str,
+    m: &Message,
+    timeout: Duration,
+) -> Result<Message, FleetError> {
+    let frame = wire::encode(m)?;
+    let replies = session
+        .get(key)
+        .payload(frame)
+        .target(QueryTarget::BestMatching)
+        .timeout(timeout)
+        .wait()
+        .map_err(|e| FleetError::zenoh(format!("get {key}"), e))?;
+    match replies.recv() {
+        Ok(reply) => match reply.result() {
+            Ok(sample) => Ok(wire::decode(&sample.payload().to_bytes())?),
+            Err(e) => Err(FleetError::Refused {
+                peer: key.to_string(),
+                what: "an error".into(),
+                message: String::from_utf8_lossy(&e.payload().to_bytes()).into_owned(),
+            }),
+        },
+        Err(_) => Err(FleetError::Refused {
+            peer: key.to_string(),
+            what: "nothing".into(),
+            message: format!("no reply within {} ms", timeout.as_millis()),
+        }),
+    }
+}
+
+/// A message's name, for error texts.
+pub fn message_name(m: &Message) -> &'static str {
+    match m {
+        Message::DemoRequest(_) => "DemoRequest",
+        Message::DemoReply(_) => "DemoReply",
+        Message::Error(_) => "Error",
+        Message::TeacherAnnouncement(_) => "TeacherAnnouncement",
+        Message::ProcedureRecords(_) => "ProcedureRecords",
+        Message::DatasetQuery(_) => "DatasetQuery",
+        Message::TeacherList(_) => "TeacherList",
+        Message::Repertoire(_) => "Repertoire",
+    }
+}

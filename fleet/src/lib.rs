@@ -1,0 +1,23 @@
+//! The fleet's zenoh adapters around the learner and the teachers (docs/protocol.md, docs/fleet.md).
+//!
+//! - [`session`]: opening a session from configs/zenoh/*.json5, multicast scouting always off.
+//! - [`exchange`]: decoding frames, replying, asking with a timeout.
+//! - [`teacher_server`]: a teacher process serves in-process teachers (`sgim teacher`).
+//! - [`remote_teacher`]: the [`common::teacher::Teacher`] a fleet learner asks, through the broker.
+//! - [`dataset`]: a learner's procedure records streamed to the broker, and fetched back (SGIM-TL).
+//! - [`agent`]: a learner agent (`sgim agent`), with the same outputs as `sgim run`.
+//! - [`launch`]: fleet files (configs/fleet/) and `sgim fleet`, which starts every process.
+//!
+//! The broker itself is the `broker` crate.
+
+pub mod agent;
+pub mod dataset;
+pub mod error;
+pub mod exchange;
+pub mod launch;
+pub mod remote_teacher;
+pub mod session;
+pub mod teacher_server;
+
+pub use error::FleetError;
+pub use session::Endpoints;

@@ -1,0 +1,197 @@
+//! A teacher reached through the broker: what a fleet learner's mimicry strategies ask. It
+//! implements the same [`Teacher`] trait as the in-process teachers, so the learner does not know
+//! the difference; a request that fails (no broker, no live teacher, a timeout, an answer that
+//! does not fit this robot) is a [`TeacherError::Unavailable`], after which the learner explores
+//! alone and credits the teacher no interest.
+
+use crate::exchange;
+use common::teacher::{check_request, Demo, Teacher, TeacherError, TeacherInfo};
+use common::wire::{keys, DemoRequest, Message};
+use common::{Space, World};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use zenoh::Session;
+
+/// What a learner's remote requests did, over all its remote teachers.
+#[derive(Debug, Default)]
+pub struct RequestStats {
+    inner: Mutex<StatsInner>,
+}
+
+#[derive(Debug, Default, Clone, serde::Serialize)]
+pub struct StatsInner {
+    pub requests: u64,
+    pub answered: u64,
+    pub failed: u64,
+    /// Wall time of every request, answered or not (microseconds).
+    pub max_us: u64,
+    pub total_us: u64,
+}
+
+impl RequestStats {
+    fn note(&self, ok: bool, us: u64) {
+        let mut s = self.inner.lock().unwrap_or_else(|p| p.into_inner());
+        s.requests += 1;
+        if ok {
+            s.answered += 1;
+        } else {
+            s.failed += 1;
+        }
+        s.max_us = s.max_us.max(us);
+        s.total_us += us;
+    }
+
+    pub fn snapshot(&self) -> StatsInner {
+        self.inner.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    }
+}
+
+/// One teacher of the fleet, asked by name through the broker.
+pub struct RemoteTeacher {
+    info: TeacherInfo,
+    /// Its name in the fleet (what the broker routes by).
+    fleet_name: String,
+    session: Session,
+    learner: String,
+    spaces: Vec<Space>,
+    primitive_dim: usize,
+    timeout: Duration,
+    repertoire_timeout: Duration,
+    next_id: AtomicU64,
+    stats: Arc<RequestStats>,
+}
+
+impl RemoteTeacher {
+    /// `info` is what the learner's setup says of the teacher, `fleet_name` its name in the
+    /// fleet; answers are checked against `world` (its spaces and its primitives' size).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        info: TeacherInfo,
+        fleet_name: String,
+        session: Session,
+        learner: &str,
+        world: &World,
+        timeout: Duration,
+        repertoire_timeout: Duration,
+        stats: Arc<RequestStats>,
+    ) -> RemoteTeacher {
+        RemoteTeacher {
+            info,
+            fleet_name,
+            session,
+            learner: learner.to_string(),
+            spaces: world.spaces().to_vec(),
+            primitive_dim: world.primitive_dim(),
+            timeout,
+            repertoire_timeout,
+            next_id: AtomicU64::new(1),
+            stats,
+        }
+    }
+
+    fn unavailable(&self, reason: impl Into<String>) -> TeacherError {
+        TeacherError::Unavailable {
+            teacher: self.info.name.clone(),
+            reason: reason.into(),
+        }
+    }
+
+    /// A demo that this learner's world can carry out.
+    fn fits(&self, d: &Demo) -> Result<(), String> {
+        match d {
+            Demo::Action { action, .. } if action.dim() != self.primitive_dim => Err(format!(
+                "primitives of {} parameters, this robot's have {}",
+                action.dim(),
+                self.primitive_dim
+            )),
+            Demo::Procedure { procedure, .. } => {
+                match procedure.spaces.iter().find(|s| !self.spaces.contains(s)) {
+                    Some(s) => Err(format!("a procedure through {s}, which this setup lacks")),
+                    None => Ok(()),
+                }
+            }
+            _ => Ok(()),
+        }
+    }
+
+    fn ask(&self, space: Space, goal: &[f64]) -> Result<Demo, TeacherError> {
+        let request_id = self.next_id.fetch_add(1, Ordering::Relaxed);
+        let m = Message::DemoRequest(DemoRequest {
+            request_id,
+            learner: self.learner.clone(),
+            space,
+            goal: goal.to_vec(),
+            kind: Some(self.info.kind),
+            teacher: Some(self.fleet_name.clone()),
+        });
+        let reply = exchange::ask(&self.session, &keys::broker_demo(), &m, self.timeout)
+            .map_err(|e| self.unavailable(e.to_string()))?;
+        match reply {
+            Message::DemoReply(r) if r.request_id == request_id && r.space == space => {
+                let d = r.to_demo().map_err(|e| self.unavailable(e.to_string()))?;
+                self.fits(&d).map_err(|e| self.unavailable(e))?;
+                Ok(d)
+            }
+            Message::Error(e) => Err(self.unavailable(format!("{:?}: {}", e.code, e.message))),
+            other => Err(self.unavailable(format!(
+                "answered {} (request {request_id} for {space})",
+                exchange::message_name(&other)
+            ))),
+        }
+    }
+}
+
+impl Teacher for RemoteTeacher {
+    fn info(&self) -> &TeacherInfo {
+        &self.info
+    }
+
+    fn demonstrate(&self, space: Space, goal: &[f64]) -> Result<Demo, TeacherError> {
+        check_request(&self.info, space, goal)?;
+        let t = Instant::now();
+        let r = self.ask(space, goal);
+        self.stats.note(
+            r.is_ok(),
+            t.elapsed().as_micros().min(u64::MAX as u128) as u64,
+        );
+        if let Err(e) = &r {
+            tracing::debug!("{e}");
+        }
+        r
+    }
+
+    /// Asked of the teacher directly (the Teachers baseline preloads it at start); empty, with a
+    /// warning, when the teacher does not answer.
+    fn repertoire(&self) -> Vec<Demo> {
+        let fetch = || -> Result<Vec<Demo>, String> {
+            let key = keys::teacher_repertoire(&self.fleet_name).map_err(|e| e.to_string())?;
+            match exchange::ask(
+                &self.session,
+                &key,
+                &Message::Repertoire(common::wire::Repertoire {
+                    teacher: self.info.name.clone(),
+                    demos: Vec::new(),
+                }),
+                self.repertoire_timeout,
+            )
+            .map_err(|e| e.to_string())?
+            {
+                Message::Repertoire(r) => r
+                    .demos
+                    .iter()
+                    .map(|d| {
+                        let d = d.to_demo().map_err(|e| e.to_string())?;
+                        self.fits(&d)?;
+                        Ok(d)
+                    })
+                    .collect(),
+                other => Err(format!("answered {}", exchange::message_name(&other))),
+            }
+        };
+        fetch().unwrap_or_else(|e| {
+            tracing::warn!("repertoire of teacher {}: {e}", self.info.name);
+            Vec::new()
+        })
+    }
+}

@@ -1,0 +1,54 @@
+//! Opening a zenoh session from a json5 file of configs/zenoh/, with the endpoints a command line
+//! or a fleet file overrides.
+//!
+//! Multicast scouting is always switched off: a fleet names its endpoints (on a shared machine
+//! scouting would send packets beyond loopback, and across machines explicit endpoints are what
+//! a user configures anyway). The scouting delay is 0 so that a router opens at once.
+
+use crate::error::FleetError;
+use std::path::Path;
+use zenoh::{Config, Session, Wait};
+
+/// Where a process listens and whom it dials; empty lists keep the file's values.
+#[derive(Debug, Clone, Default)]
+pub struct Endpoints {
+    pub listen: Vec<String>,
+    pub connect: Vec<String>,
+}
+
+fn json_list(v: &[String]) -> String {
+    serde_json::to_string(v).expect("a list of strings serialises")
+}
+
+/// The zenoh configuration of `file` with `endpoints` applied.
+pub fn config(file: &Path, endpoints: &Endpoints) -> Result<Config, FleetError> {
+    let bad = |message: String| FleetError::Config {
+        file: file.to_path_buf(),
+        message,
+    };
+    if !file.is_file() {
+        return Err(bad("no such zenoh configuration file".into()));
+    }
+    let mut c = Config::from_file(file).map_err(|e| bad(format!("not a zenoh config: {e}")))?;
+    let mut set = |key: &str, value: String| {
+        c.insert_json5(key, &value)
+            .map_err(|e| bad(format!("{key} = {value}: {e}")))
+    };
+    set("scouting/multicast/enabled", "false".into())?;
+    set("scouting/delay", "0".into())?;
+    if !endpoints.listen.is_empty() {
+        set("listen/endpoints", json_list(&endpoints.listen))?;
+    }
+    if !endpoints.connect.is_empty() {
+        set("connect/endpoints", json_list(&endpoints.connect))?;
+    }
+    Ok(c)
+}
+
+/// Opens a session (about 1 to 5 ms on loopback).
+pub fn open(file: &Path, endpoints: &Endpoints) -> Result<Session, FleetError> {
+    let c = config(file, endpoints)?;
+    zenoh::open(c)
+        .wait()
+        .map_err(|e| FleetError::zenoh(format!("opening a session from {}", file.display()), e))
+}

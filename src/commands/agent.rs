@@ -1,0 +1,93 @@
+use super::net::{self, NetArgs};
+use agents::record::RecordConfig;
+use anyhow::Result;
+use fleet::agent::{AgentSpec, Timeouts};
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    net: NetArgs,
+    /// This learner's name in the fleet (its dataset's name).
+    #[arg(long)]
+    name: String,
+    /// The setup file (configs/setups/*.toml): right arm, left arm or physical.
+    #[arg(long)]
+    setup: PathBuf,
+    /// RandomAction, IM-PB, SGIM-ACTS, SGIM-PB, Teachers, SGIM-TL, GoalBabbling, or an algorithm file.
+    #[arg(long)]
+    algorithm: String,
+    #[arg(long)]
+    iterations: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder (the same files as `sgim run`).
+    #[arg(long)]
+    out: PathBuf,
+    /// SGIM-TL: fetch this learner's dataset from the broker before the first iteration.
+    #[arg(long)]
+    transfer_from: Option<String>,
+    /// Also ask the broker's LiveTransfer teacher (the other learners' datasets).
+    #[arg(long)]
+    live_transfer: bool,
+    /// The LiveTransfer strategy's cost (default: the algorithm's procedural-teacher cost).
+    #[arg(long)]
+    live_transfer_cost: Option<f64>,
+    /// Publishes new procedure records every N iterations.
+    #[arg(long, default_value_t = 100)]
+    publish_every: usize,
+    #[arg(long, default_value_t = 1000)]
+    evaluate_every: usize,
+    #[arg(long, default_value_t = 50)]
+    execution_sample: usize,
+    /// How long a demonstration request waits (ms), then the learner explores alone.
+    #[arg(long, default_value_t = 200)]
+    demo_timeout_ms: u64,
+    /// How long each dataset batch waits (ms).
+    #[arg(long, default_value_t = 2000)]
+    dataset_timeout_ms: u64,
+    /// Records per dataset batch.
+    #[arg(long, default_value_t = 2000)]
+    dataset_batch: u32,
+    /// Writes no run.mcap.
+    #[arg(long)]
+    no_record: bool,
+    #[arg(long, default_value_t = agents::record::DEFAULT_TRACE_EVERY)]
+    trace_every: usize,
+}
+
+pub fn run(a: Args) -> Result<()> {
+    net::init_logs();
+    let stop = net::stop_flag()?;
+    let session = a.net.open("configs/zenoh/client.json5")?;
+    let spec = AgentSpec {
+        name: a.name,
+        setup: a.setup,
+        algorithm: a.algorithm,
+        iterations: a.iterations,
+        seed: a.seed,
+        evaluate_every: a.evaluate_every,
+        execution_sample: a.execution_sample,
+        transfer_from: a.transfer_from,
+        live_transfer: a.live_transfer,
+        live_transfer_cost: a.live_transfer_cost,
+        publish_every: a.publish_every,
+        timeouts: Timeouts {
+            demo: Duration::from_millis(a.demo_timeout_ms),
+            dataset: Duration::from_millis(a.dataset_timeout_ms),
+            ..Timeouts::default()
+        },
+        dataset_batch: a.dataset_batch,
+        record: RecordConfig {
+            enabled: !a.no_record,
+            trace_every: a.trace_every,
+        },
+        out: a.out,
+    };
+    net::ready("agent", serde_json::json!({ "name": spec.name }))?;
+    let mut summary = fleet::agent::run_agent(&session, &spec, &stop)?;
+    summary["peak_rss_mb"] = serde_json::json!(super::progress::peak_rss_mb());
+    agents::run::write_summary(&spec.out, &summary)?;
+    super::print_json(&summary)
+}

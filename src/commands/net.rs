@@ -1,0 +1,68 @@
+//! What every fleet process is told about the network, and how it waits to be stopped.
+
+use anyhow::{Context, Result};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+#[derive(clap::Args, Clone)]
+pub struct NetArgs {
+    /// The zenoh configuration (json5; multicast scouting is always off). Default:
+    /// configs/zenoh/client.json5, or router.json5 for the broker.
+    #[arg(long)]
+    pub zenoh: Option<PathBuf>,
+    /// Listens on this endpoint (e.g. tcp/127.0.0.1:7447); repeatable; overrides the file.
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// Connects to this endpoint (the broker's router); repeatable; overrides the file.
+    #[arg(long)]
+    pub connect: Vec<String>,
+}
+
+impl NetArgs {
+    pub fn open(&self, default_file: &str) -> Result<zenoh::Session> {
+        let file = self
+            .zenoh
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(default_file));
+        let endpoints = fleet::Endpoints {
+            listen: self.listen.clone(),
+            connect: self.connect.clone(),
+        };
+        fleet::session::open(&file, &endpoints)
+            .with_context(|| format!("opening the zenoh session of {}", file.display()))
+    }
+}
+
+/// Logs to stderr (RUST_LOG sets the level; default info for sgim's crates, warn for zenoh).
+pub fn init_logs() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new("warn,sgim=info,broker=info,fleet=info")
+    });
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .try_init();
+}
+
+/// A flag that SIGINT or SIGTERM sets.
+pub fn stop_flag() -> Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    ctrlc::set_handler(move || s.store(true, Ordering::SeqCst))
+        .context("installing the SIGINT/SIGTERM handler")?;
+    Ok(stop)
+}
+
+/// Blocks until the flag is set.
+pub fn wait_for(stop: &AtomicBool) {
+    while !stop.load(Ordering::SeqCst) {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// Tells whoever started this process that it serves: one JSON line on stdout.
+pub fn ready(what: &str, detail: serde_json::Value) -> Result<()> {
+    super::print_json(&serde_json::json!({ "ready": what, "detail": detail }))
+}

@@ -1,0 +1,45 @@
+use super::net::{self, NetArgs};
+use anyhow::{bail, Context, Result};
+use common::Setup;
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    net: NetArgs,
+    /// The setup whose teachers this process serves.
+    #[arg(long)]
+    setup: PathBuf,
+    /// Serves only this teacher (repeatable; default: all the setup's teachers).
+    #[arg(long)]
+    only: Vec<String>,
+}
+
+pub fn run(a: Args) -> Result<()> {
+    net::init_logs();
+    let stop = net::stop_flag()?;
+    let setup = Setup::load(&a.setup)?;
+    let mut all = teachers::build_teachers(&setup).context("building the setup's teachers")?;
+    if !a.only.is_empty() {
+        for n in &a.only {
+            if !all.iter().any(|t| &t.info().name == n) {
+                bail!(
+                    "--only {n}: setup {} has no such teacher (it has {})",
+                    setup.name,
+                    all.iter()
+                        .map(|t| t.info().name.clone())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+            }
+        }
+        all.retain(|t| a.only.contains(&t.info().name));
+    }
+    let session = a.net.open("configs/zenoh/client.json5")?;
+    let server = fleet::teacher_server::TeacherServer::start(&session, &setup.name, &all)?;
+    net::ready("teacher", serde_json::json!({ "teachers": server.names() }))?;
+    net::wait_for(&stop);
+    let (served, refused) = server.counts();
+    tracing::info!("teachers stopped: {served} demonstrations served, {refused} requests refused");
+    Ok(())
+}
