@@ -2,6 +2,11 @@
 //! interest map, builds an action (directly, or through a procedure), executes it from the reset
 //! state, stores every step in its memory and updates the interest map with the progress made on
 //! the goal and on every outcome reached (hindsight).
+//!
+//! Actions run through a [`RobotDriver`] (the simulator by default, [`Learner::new_with_driver`]
+//! or [`Learner::set_driver`] for another). A driver's refusal or timeout cancels that one action:
+//! the episode reaches nothing, is reported with [`EpisodeReport::driver_failed`], and the run
+//! goes on; any other driver error ends the run.
 
 use crate::algorithm::{AlgorithmConfig, ChoiceMode, LearnerParams};
 use crate::competence::{competence, interest};
@@ -9,6 +14,7 @@ use crate::interest_map::{Choice, InterestMap};
 use crate::inverse_model::{inverse, Plan};
 use crate::memory::{best, Memory};
 use crate::strategy::{strategies, Strategy, StrategyError, StrategyKind};
+use common::driver::{DriverError, RobotDriver, SimulatedDriver};
 use common::outcome::{Bounds, N_SPACES};
 use common::teacher::{Demo, Procedure, Teacher, TeacherError, TeacherKind};
 use common::{Action, Episode, Outcomes, Space, World, WorldError};
@@ -37,6 +43,19 @@ pub enum LearnerError {
     },
     #[error("algorithm {0} has no strategy for any of this setup's spaces")]
     NoStrategy(String),
+    #[error("robot driver: {0}")]
+    Driver(DriverError),
+}
+
+/// A driver's world refusal is the world's (as when the learner called the world itself); any
+/// other driver error is the driver's.
+impl From<DriverError> for LearnerError {
+    fn from(e: DriverError) -> Self {
+        match e {
+            DriverError::World(w) => LearnerError::World(w),
+            other => LearnerError::Driver(other),
+        }
+    }
 }
 
 /// A transferred procedure record (SGIM-TL): a procedure, the length of the action it became on
@@ -55,7 +74,10 @@ pub struct EpisodeReport {
     pub teacher_failed: Option<String>,
     pub action: Action,
     pub procedure: Option<Procedure>,
+    /// One step per primitive; no steps when the driver cancelled the action.
     pub episode: Episode,
+    /// Why the driver cancelled the action (a refusal or a timeout of the robot), if it did.
+    pub driver_failed: Option<DriverError>,
 }
 
 /// Counters a run reports.
@@ -64,10 +86,13 @@ pub struct LearnerStats {
     pub teacher_requests: BTreeMap<String, usize>,
     pub teacher_failures: BTreeMap<String, usize>,
     pub transferred_procedures: usize,
+    /// Actions the driver cancelled, by kind of error ("refused", "timeout").
+    pub driver_failures: BTreeMap<String, usize>,
 }
 
 pub struct Learner {
     world: World,
+    driver: Box<dyn RobotDriver>,
     config: AlgorithmConfig,
     p: LearnerParams,
     rng: common::Rng,
@@ -89,13 +114,28 @@ fn clamp_unit(v: f64) -> f64 {
 
 impl Learner {
     /// A learner of `config` in `world`, with the setup's `teachers` (it keeps those its algorithm
-    /// may ask) and, for SGIM-TL, a transferred dataset.
+    /// may ask) and, for SGIM-TL, a transferred dataset. Its actions run on the simulator of
+    /// `world`, without latency or noise (exactly [`World::execute`]).
     pub fn new(
         world: World,
         config: AlgorithmConfig,
         teachers: &[Arc<dyn Teacher>],
         transfer: Option<&[TransferRecord]>,
         seed: u64,
+    ) -> Result<Learner, LearnerError> {
+        let driver = Box::new(SimulatedDriver::new(world.clone()));
+        Learner::new_with_driver(world, config, teachers, transfer, seed, driver)
+    }
+
+    /// [`Learner::new`] with its actions run by `driver` (e.g. [`common::Setup::driver`]),
+    /// the Teachers baseline's preloaded demonstrations included.
+    pub fn new_with_driver(
+        world: World,
+        config: AlgorithmConfig,
+        teachers: &[Arc<dyn Teacher>],
+        transfer: Option<&[TransferRecord]>,
+        seed: u64,
+        driver: Box<dyn RobotDriver>,
     ) -> Result<Learner, LearnerError> {
         let (strategies, chosen) = strategies(&config, teachers)?;
         let allowed: Vec<Vec<bool>> = world
@@ -111,6 +151,7 @@ impl Learner {
         let mut learner = Learner {
             memory: Memory::new(all_bounds(&world), p.gamma),
             world,
+            driver,
             p,
             rng: common::seeded_rng(seed),
             strategies,
@@ -140,7 +181,10 @@ impl Learner {
             {
                 for demo in t.repertoire() {
                     if let Demo::Action { action, .. } = demo {
-                        let ep = learner.world.execute(&action, &mut learner.rng)?;
+                        // A demonstration the robot cancels is not learnt.
+                        let Ok(ep) = learner.run_action(&action)? else {
+                            continue;
+                        };
                         let steps: Vec<Outcomes> =
                             ep.completed().iter().map(|s| s.outcomes).collect();
                         learner.memory.add_episode(&action, &steps);
@@ -153,6 +197,22 @@ impl Learner {
 
     pub fn world(&self) -> &World {
         &self.world
+    }
+
+    /// Runs the following episodes' actions on `driver` instead. (Demonstrations preloaded by
+    /// [`Learner::new`] ran on the simulator: use [`Learner::new_with_driver`] for those too.)
+    pub fn set_driver(&mut self, driver: Box<dyn RobotDriver>) {
+        self.driver = driver;
+    }
+
+    /// Builder form of [`Learner::set_driver`].
+    pub fn with_driver(mut self, driver: Box<dyn RobotDriver>) -> Learner {
+        self.set_driver(driver);
+        self
+    }
+
+    pub fn driver(&self) -> &dyn RobotDriver {
+        self.driver.as_ref()
     }
 
     pub fn memory(&self) -> &Memory {
@@ -209,7 +269,12 @@ impl Learner {
         let bounds = self.world.bounds(space);
         let goal = bounds.denormalise(&goal_n)[..space.dims()].to_vec();
         let (action, procedure, used, failed) = self.build_action(space, &goal, strategy)?;
-        let episode = self.world.execute(&action, &mut self.rng)?;
+        let (episode, driver_failed) = match self.run_action(&action)? {
+            Ok(ep) => (ep, None),
+            // The robot cancelled this action: it reached nothing, which is learnt like a
+            // collision at its first primitive (no progress on the goal).
+            Err(e) => (Episode { steps: Vec::new() }, Some(e)),
+        };
         self.learn_from(space, &goal, used, &action, procedure.as_ref(), &episode);
         let report = EpisodeReport {
             iteration: self.iteration,
@@ -220,9 +285,30 @@ impl Learner {
             action,
             procedure,
             episode,
+            driver_failed,
         };
         self.iteration += 1;
         Ok(Some(report))
+    }
+
+    /// Runs an action on the driver. The inner error is a cancellation of this action alone
+    /// (counted in the stats); the outer one ends the run.
+    fn run_action(
+        &mut self,
+        action: &Action,
+    ) -> Result<Result<Episode, DriverError>, LearnerError> {
+        match self.driver.execute(action, &mut self.rng) {
+            Ok(ep) => Ok(Ok(ep)),
+            Err(e) if e.cancels_episode() => {
+                *self
+                    .stats
+                    .driver_failures
+                    .entry(e.kind().to_string())
+                    .or_default() += 1;
+                Ok(Err(e))
+            }
+            Err(e) => Err(e.into()),
+        }
     }
 
     /// The action of an episode, the procedure behind it if any, the strategy really used
@@ -535,6 +621,125 @@ impl Learner {
                 self.map
                     .add(s, &on[..s.dims()], strategy, interest(before, 0.0, cost));
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use common::Setup;
+    use std::path::Path;
+
+    fn planar() -> Setup {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/setups/planar-arm.toml");
+        Setup::load(&path).unwrap()
+    }
+
+    fn learner(setup: &Setup) -> Learner {
+        let config = AlgorithmConfig::resolve("IM-PB").unwrap();
+        Learner::new(setup.world().clone(), config, &[], None, 4).unwrap()
+    }
+
+    /// The simulator, refusing every 3rd action and timing out every 7th, or losing its link.
+    struct Flaky {
+        inner: SimulatedDriver,
+        calls: usize,
+        lose_link: bool,
+    }
+
+    impl RobotDriver for Flaky {
+        fn execute(
+            &mut self,
+            action: &Action,
+            rng: &mut dyn rand::RngCore,
+        ) -> Result<Episode, DriverError> {
+            self.calls += 1;
+            if self.lose_link {
+                return Err(DriverError::Link("controller unreachable".into()));
+            }
+            if self.calls.is_multiple_of(3) {
+                return Err(DriverError::Refused {
+                    primitive: 0,
+                    reason: "protective stop".into(),
+                });
+            }
+            if self.calls.is_multiple_of(7) {
+                return Err(DriverError::Timeout {
+                    primitive: action.len() - 1,
+                    after_ms: 2000,
+                });
+            }
+            self.inner.execute(action, rng)
+        }
+
+        fn describe(&self) -> String {
+            "flaky simulator".into()
+        }
+    }
+
+    #[test]
+    fn refusals_and_timeouts_cancel_one_episode_and_the_run_goes_on() {
+        let setup = planar();
+        let mut l = learner(&setup).with_driver(Box::new(Flaky {
+            inner: SimulatedDriver::new(setup.world().clone()),
+            calls: 0,
+            lose_link: false,
+        }));
+        assert_eq!(l.driver().describe(), "flaky simulator");
+        let (mut refused, mut timeouts, mut reached) = (0, 0, 0);
+        for _ in 0..210 {
+            let r = l.step().unwrap().unwrap();
+            match &r.driver_failed {
+                Some(DriverError::Refused { .. }) => refused += 1,
+                Some(DriverError::Timeout { .. }) => timeouts += 1,
+                Some(e) => panic!("{e}"),
+                None => reached += 1,
+            }
+            if r.driver_failed.is_some() {
+                assert!(r.episode.steps.is_empty());
+                assert!(r.episode.final_outcomes().is_empty());
+            }
+        }
+        assert_eq!((refused, timeouts, reached), (70, 20, 120));
+        assert_eq!(l.stats().driver_failures["refused"], 70);
+        assert_eq!(l.stats().driver_failures["timeout"], 20);
+        assert_eq!(l.iteration(), 210);
+        assert!(l
+            .memory()
+            .nearest_distance(Space::Omega0, &[0.5, 0.0])
+            .is_some());
+    }
+
+    #[test]
+    fn a_lost_link_ends_the_run_with_a_typed_error() {
+        let setup = planar();
+        let mut l = learner(&setup);
+        l.set_driver(Box::new(Flaky {
+            inner: SimulatedDriver::new(setup.world().clone()),
+            calls: 0,
+            lose_link: true,
+        }));
+        match l.step() {
+            Err(LearnerError::Driver(DriverError::Link(m))) => {
+                assert_eq!(m, "controller unreachable")
+            }
+            other => panic!("{:?}", other.map(|r| r.map(|r| r.iteration))),
+        }
+    }
+
+    #[test]
+    fn new_and_the_setups_default_driver_run_alike() {
+        let setup = planar();
+        let mut a = learner(&setup);
+        let config = AlgorithmConfig::resolve("IM-PB").unwrap();
+        let driver = setup.driver().unwrap();
+        let mut b =
+            Learner::new_with_driver(setup.world().clone(), config, &[], None, 4, driver).unwrap();
+        for _ in 0..100 {
+            let (ra, rb) = (a.step().unwrap().unwrap(), b.step().unwrap().unwrap());
+            assert_eq!(ra.action, rb.action);
+            assert_eq!(ra.episode, rb.episode);
         }
     }
 }

@@ -11,6 +11,8 @@
 //! - [`embodiment`]: what turns one primitive into at most one touch, or a collision: the YuMi arm
 //!   ([`embodiment::yumi`]) and the planar arm of the goal-babbling literature ([`embodiment::planar`]).
 //! - [`world`]: an embodiment and a table together; executes whole actions from the reset state.
+//! - [`driver`]: what runs a learner's actions on a robot: the [`driver::RobotDriver`] trait and
+//!   the simulator driver (the world, with optional latency and joint noise).
 //! - [`teacher`]: what a teacher is to a learner: the [`teacher::Teacher`] trait and demonstrations.
 //! - [`setup`]: setup files (configs/setups/*.toml), validated at load, that build a world.
 //! - [`wire`]: the fleet's messages, their bincode frames and key expressions.
@@ -24,6 +26,7 @@
 pub mod action;
 pub mod config;
 pub mod dmp;
+pub mod driver;
 pub mod embodiment;
 pub mod error;
 pub mod outcome;
@@ -35,6 +38,7 @@ pub mod wire;
 pub mod world;
 
 pub use action::Action;
+pub use driver::{DriverError, RobotDriver, SimulatedDriver};
 pub use error::{ConfigError, WorldError};
 pub use outcome::{Outcome, Outcomes, Space};
 pub use setup::Setup;

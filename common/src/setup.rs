@@ -3,6 +3,7 @@
 
 use crate::config::{self, finite, interval, positive};
 use crate::dmp::DmpParams;
+use crate::driver::{self, DriverError, RobotDriver, SimulatorParams};
 use crate::embodiment::yumi::{BoxShape, CapsuleShape, ParamMap, YumiSpec};
 use crate::embodiment::{Embodiment, PlanarArm, YumiArm};
 use crate::error::ConfigError;
@@ -16,6 +17,7 @@ use rapier3d::parry::shape::Cuboid;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::time::Duration;
 
 /// The file format of a setup.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -32,6 +34,49 @@ pub struct SetupFile {
     pub teachers: Vec<TeacherSpec>,
     /// The evaluation's goals.
     pub testbench: TestbenchSpec,
+    /// What runs the learner's actions (default: the simulator, no latency, no noise).
+    #[serde(default)]
+    pub driver: DriverFile,
+}
+
+/// The `[driver]` section: what runs the learner's actions ([`crate::driver`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriverFile {
+    /// One of [`driver::KINDS`]: "simulator" (the setup's world).
+    #[serde(default = "simulator")]
+    pub kind: String,
+    /// Simulator: real time each primitive takes, in milliseconds (>= 0).
+    #[serde(default)]
+    pub latency_ms: f64,
+    /// Simulator: standard deviation of the Gaussian noise on each joint's goal angle, radians
+    /// (>= 0).
+    #[serde(default)]
+    pub joint_noise: f64,
+}
+
+fn simulator() -> String {
+    "simulator".to_string()
+}
+
+impl Default for DriverFile {
+    fn default() -> Self {
+        DriverFile {
+            kind: simulator(),
+            latency_ms: 0.0,
+            joint_noise: 0.0,
+        }
+    }
+}
+
+impl DriverFile {
+    /// The simulator's settings (validated at load).
+    pub fn simulator_params(&self) -> SimulatorParams {
+        SimulatorParams {
+            latency: Duration::try_from_secs_f64(self.latency_ms / 1e3).unwrap_or_default(),
+            joint_noise: self.joint_noise,
+        }
+    }
 }
 
 /// One teacher of a setup.
@@ -176,6 +221,7 @@ impl Setup {
         let spaces = parse_spaces(path, &config.spaces)?;
         validate_table(path, &config.table, &spaces)?;
         validate_teachers(path, &config.teachers, &spaces)?;
+        validate_driver(path, &config.driver)?;
         if config.testbench.goals < spaces.len() {
             return Err(ConfigError::invalid(
                 path,
@@ -220,6 +266,49 @@ impl Setup {
     pub fn world(&self) -> &World {
         &self.world
     }
+
+    /// The robot driver of the `[driver]` section, on this setup's world (the simulator, without
+    /// latency or noise, when the section is absent). A real robot's driver may fail to connect.
+    pub fn driver(&self) -> Result<Box<dyn RobotDriver>, DriverError> {
+        let d = &self.config.driver;
+        driver::from_config(&d.kind, &self.world, d.simulator_params())
+    }
+}
+
+fn validate_driver(path: &Path, d: &DriverFile) -> Result<(), ConfigError> {
+    if !driver::KINDS.contains(&d.kind.as_str()) {
+        return Err(ConfigError::invalid(
+            path,
+            "driver.kind",
+            format!(
+                "unknown driver `{}` (known: {})",
+                d.kind,
+                driver::KINDS.join(", ")
+            ),
+        ));
+    }
+    for (field, v) in [
+        ("driver.latency_ms", d.latency_ms),
+        ("driver.joint_noise", d.joint_noise),
+    ] {
+        finite(path, field, v)?;
+        if v < 0.0 {
+            return Err(ConfigError::invalid(
+                path,
+                field,
+                format!("{v} must be >= 0"),
+            ));
+        }
+    }
+    // An hour per primitive is a typo (and a sleep that long would stall the run for good).
+    if d.latency_ms > 3.6e6 {
+        return Err(ConfigError::invalid(
+            path,
+            "driver.latency_ms",
+            format!("{} ms per primitive is more than an hour", d.latency_ms),
+        ));
+    }
+    Ok(())
 }
 
 fn parse_spaces(path: &Path, names: &[String]) -> Result<Vec<Space>, ConfigError> {
