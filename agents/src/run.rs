@@ -138,12 +138,13 @@ pub fn run_hooked(
         Some(r) => r.teachers(&ctx.teachers),
         None => ctx.teachers.clone(),
     };
-    let mut learner = Learner::new(
+    let mut learner = Learner::new_with_driver(
         ctx.setup.world().clone(),
         spec.algorithm.clone(),
         &teachers,
         transfer,
         spec.seed,
+        ctx.setup.driver()?,
     )?;
     if let Some(r) = recorder.as_deref_mut() {
         r.start(&learner);

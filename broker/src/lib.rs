@@ -21,7 +21,7 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{mpsc, Arc, Mutex};
 use std::time::Duration;
 use store::{Appended, Store, StoreError};
 use thiserror::Error;
@@ -95,6 +95,9 @@ pub struct DatasetStats {
 struct Shared {
     session: Session,
     config: BrokerConfig,
+    /// Timeout replies go through this thread: they are made when zenoh drops a finished get's
+    /// callback, with its own locks held, and replying from there deadlocks the session.
+    late: Mutex<mpsc::Sender<(Query, Message)>>,
     registry: Registry,
     store: Mutex<Store>,
     counters: Counters,
@@ -122,9 +125,19 @@ pub struct Broker {
 impl Broker {
     pub fn start(session: &Session, config: BrokerConfig) -> Result<Broker, BrokerError> {
         let store = Store::open(&config.store)?;
+        let (late, late_rx) = mpsc::channel::<(Query, Message)>();
+        std::thread::Builder::new()
+            .name("broker-timeouts".into())
+            .spawn(move || {
+                for (q, m) in late_rx {
+                    exchange::reply(&q, &m);
+                }
+            })
+            .map_err(|e| zerr("starting the timeout thread", e))?;
         let shared = Arc::new(Shared {
             session: session.clone(),
             config,
+            late: Mutex::new(late),
             registry: Registry::default(),
             store: Mutex::new(store),
             counters: Counters::default(),
@@ -439,14 +452,13 @@ impl Drop for Pending {
                 .timeouts
                 .fetch_add(1, Ordering::Relaxed);
             let ms = self.shared.config.forward_timeout.as_millis();
-            exchange::reply(
-                &q,
-                &exchange::refusal(
-                    self.request_id,
-                    ErrorCode::Timeout,
-                    format!("teacher {} did not answer within {ms} ms", self.teacher),
-                ),
+            let m = exchange::refusal(
+                self.request_id,
+                ErrorCode::Timeout,
+                format!("teacher {} did not answer within {ms} ms", self.teacher),
             );
+            let late = self.shared.late.lock().unwrap_or_else(|p| p.into_inner());
+            let _ = late.send((q, m));
         }
     }
 }

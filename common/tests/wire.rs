@@ -67,6 +67,26 @@ fn samples() -> Vec<Message> {
             from_seq: 5,
             max_records: 1000,
         }),
+        Message::TeacherList(TeacherList {
+            teachers: vec![TeacherAnnouncement {
+                name: "simulation.ProceduralTeacher1".into(),
+                kind: TeacherKind::Procedure,
+                domains: vec![Space::Omega1],
+            }],
+        }),
+        Message::Repertoire(Repertoire {
+            teacher: "simulation.ActionTeacher0".into(),
+            demos: vec![DemoReply {
+                request_id: 0,
+                teacher: "simulation.ActionTeacher0".into(),
+                space: Space::Omega0,
+                outcome: vec![0.4, 0.0],
+                demo: DemoBody::Action {
+                    primitive_dim: 2,
+                    params: vec![0.5, -0.25],
+                },
+            }],
+        }),
     ]
 }
 
@@ -184,7 +204,7 @@ proptest! {
     }
 
     #[test]
-    fn corrupted_frames_never_panic(i in 0usize..7, flips in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..6)) {
+    fn corrupted_frames_never_panic(i in 0usize..9, flips in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..6)) {
         let mut f = encode(&samples()[i]).unwrap();
         for (at, v) in flips {
             let n = f.len();

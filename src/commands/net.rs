@@ -37,7 +37,7 @@ impl NetArgs {
 /// Logs to stderr (RUST_LOG sets the level; default info for sgim's crates, warn for zenoh).
 pub fn init_logs() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-        tracing_subscriber::EnvFilter::new("warn,sgim=info,broker=info,fleet=info")
+        tracing_subscriber::EnvFilter::new("warn,zenoh=error,sgim=info,broker=info,fleet=info")
     });
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)

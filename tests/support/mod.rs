@@ -1,6 +1,8 @@
 //! What the CLI tests share: running `sgim`, checking refusals, scratch folders.
 #![allow(dead_code)] // each test binary uses its own part
 
+pub mod procs;
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 

@@ -1,0 +1,450 @@
+//! The fleet on loopback: every process is a real `sgim` process on 127.0.0.1 with a free port
+//! and multicast scouting off; processes are waited for until they say they serve, and killed
+//! (with their logs printed) when a test fails.
+
+mod support;
+
+use common::wire::{
+    self, keys, DemoRequest, ErrorCode, Message, ProcedureRecordMsg, ProcedureRecords,
+};
+use common::Space;
+use serde_json::Value;
+use std::path::Path;
+use std::time::{Duration, Instant};
+use support::procs::{endpoint, free_port, Proc};
+use support::{root, Scratch};
+use zenoh::Wait;
+
+const READY: Duration = Duration::from_secs(60);
+const SIMULATION: &str = "configs/setups/simulation.toml";
+
+fn json(path: &Path) -> Value {
+    let text =
+        std::fs::read_to_string(path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+/// A session of the test itself, a client of the broker at `ep`.
+fn session(ep: &str) -> zenoh::Session {
+    fleet::session::open(
+        &root().join("configs/zenoh/client.json5"),
+        &fleet::Endpoints {
+            listen: vec![],
+            connect: vec![ep.to_string()],
+        },
+    )
+    .unwrap()
+}
+
+/// Waits until the broker's registry satisfies `cond`; returns how long it took.
+fn wait_registry(
+    s: &zenoh::Session,
+    cond: impl Fn(&[String]) -> bool,
+    limit: Duration,
+) -> Duration {
+    let t = Instant::now();
+    loop {
+        let live = fleet::launch::live_teachers(s).unwrap_or_default();
+        if cond(&live) {
+            return t.elapsed();
+        }
+        assert!(
+            t.elapsed() < limit,
+            "registry still {live:?} after {limit:?}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// The last "iteration N" an agent logged.
+fn last_iteration(p: &Proc) -> usize {
+    p.log_text()
+        .lines()
+        .filter_map(|l| l.rsplit("iteration ").next()?.trim().parse().ok())
+        .max()
+        .unwrap_or(0)
+}
+
+fn wait_iterations(p: &mut Proc, n: usize) {
+    let t = Instant::now();
+    while last_iteration(p) < n {
+        assert!(
+            t.elapsed() < READY,
+            "agent stuck at {}:\n{}",
+            last_iteration(p),
+            p.log_text()
+        );
+        if let Some(s) = p.child.as_mut().unwrap().try_wait().unwrap() {
+            panic!("agent exited ({s}):\n{}", p.log_text());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn broker(dir: &Scratch, ep: &str) -> Proc {
+    let mut b = Proc::start(
+        "broker",
+        &dir.0,
+        &["broker", "--listen", ep, "--out", &dir.path("broker")],
+    );
+    b.wait_ready(READY);
+    b
+}
+
+fn teacher(dir: &Scratch, ep: &str, name: &str, extra: &[&str]) -> Proc {
+    let mut args = vec!["teacher", "--setup", SIMULATION, "--connect", ep];
+    args.extend_from_slice(extra);
+    let mut t = Proc::start(name, &dir.0, &args);
+    t.wait_ready(READY);
+    t
+}
+
+/// A right-arm SGIM-PB agent far longer than the test lets it run: the test stops it.
+fn long_agent(dir: &Scratch, ep: &str) -> Proc {
+    let mut a = Proc::start(
+        "agent",
+        &dir.0,
+        &[
+            "agent",
+            "--name",
+            "right",
+            "--setup",
+            SIMULATION,
+            "--algorithm",
+            "SGIM-PB",
+            "--iterations",
+            "10000000",
+            "--seed",
+            "3",
+            "--out",
+            &dir.path("right"),
+            "--connect",
+            ep,
+            "--no-record",
+            "--evaluate-every",
+            "1000000",
+            "--execution-sample",
+            "5",
+        ],
+    );
+    a.wait_ready(READY);
+    a
+}
+
+#[test]
+fn the_local_fleet_learns_and_transfers_end_to_end() {
+    let dir = Scratch::new("fleet-local");
+    let out = dir.path("out");
+    let ep = endpoint(free_port());
+    let r = support::sgim(&[
+        "fleet",
+        "configs/fleet/local.toml",
+        "--out",
+        &out,
+        "--iterations",
+        "300",
+        "--endpoint",
+        &ep,
+        "--evaluate-every",
+        "100",
+    ]);
+    let logs = |n: &str| {
+        std::fs::read_to_string(dir.0.join("out/logs").join(format!("{n}.log"))).unwrap_or_default()
+    };
+    assert!(
+        r.status.success(),
+        "stderr: {}\nbroker: {}\nright: {}\nleft: {}",
+        String::from_utf8_lossy(&r.stderr),
+        logs("broker"),
+        logs("right"),
+        logs("left")
+    );
+    let out = dir.0.join("out");
+    let right = json(&out.join("right/summary.json"));
+    let left = json(&out.join("left/summary.json"));
+    let broker = json(&out.join("broker/summary.json"));
+    let stored = broker["datasets"]["right"]["records"].as_u64().unwrap();
+    let (_, setup, on_disk) =
+        broker::store::read_dataset(&out.join("broker/datasets/right.mcap")).unwrap();
+    assert_eq!(setup, "simulation");
+    assert!(stored > 0);
+    assert_eq!(on_disk.len() as u64, stored);
+    assert_eq!(right["procedures"].as_u64().unwrap(), stored);
+    assert_eq!(
+        right["fleet"]["published_records"].as_u64().unwrap(),
+        stored
+    );
+    assert_eq!(left["transferred_procedures"].as_u64().unwrap(), stored);
+    for s in [&right, &left] {
+        assert_eq!(s["iterations"], 300);
+        let req = &s["fleet"]["requests"];
+        assert!(req["answered"].as_u64().unwrap() > 0, "{req}");
+        assert_eq!(req["failed"], 0, "{req}");
+    }
+    assert!(broker["answered"].as_u64().unwrap() > 0);
+    assert_eq!(broker["timeouts"], 0);
+    assert_eq!(broker["bad_frames"], 0);
+    // With every teacher answering, the fleet's right arm is the one-process run of its seed,
+    // bit for bit.
+    let single = dir.path("single");
+    support::ok(&support::sgim(&[
+        "run",
+        "--setup",
+        SIMULATION,
+        "--algorithm",
+        "SGIM-PB",
+        "--iterations",
+        "300",
+        "--seed",
+        "1",
+        "--evaluate-every",
+        "100",
+        "--no-record",
+        "--out",
+        &single,
+    ]));
+    for f in [
+        "evaluation.csv",
+        "execution.csv",
+        "choices.csv",
+        "hierarchy.csv",
+    ] {
+        let a = std::fs::read(out.join("right").join(f)).unwrap();
+        let b = std::fs::read(dir.0.join("single").join(f)).unwrap();
+        assert!(a == b, "{f} differs between the fleet and one process");
+    }
+    // The agents write what `sgim run` writes, run.mcap included.
+    for f in ["evaluation.csv", "choices.csv", "hierarchy.csv", "run.mcap"] {
+        assert!(out.join("left").join(f).is_file(), "{f}");
+    }
+}
+
+#[test]
+fn a_killed_teacher_leaves_the_registry_and_the_learner_goes_on() {
+    let dir = Scratch::new("fleet-kill");
+    let ep = endpoint(free_port());
+    let _b = broker(&dir, &ep);
+    let mut t = teacher(&dir, &ep, "teachers", &[]);
+    let s = session(&ep);
+    wait_registry(&s, |l| l.len() == 8, READY);
+    let mut a = long_agent(&dir, &ep);
+    wait_iterations(&mut a, 2000);
+    t.kill();
+    let gone = wait_registry(&s, |l| l.is_empty(), Duration::from_secs(15));
+    eprintln!("registry emptied {gone:?} after the kill");
+    let at_kill = last_iteration(&a);
+    wait_iterations(&mut a, at_kill + 3000);
+    assert!(a.terminate(READY), "agent:\n{}", a.log_text());
+    let summary = json(&dir.0.join("right/summary.json"));
+    let req = &summary["fleet"]["requests"];
+    assert!(req["answered"].as_u64().unwrap() > 0, "{req}");
+    assert!(req["failed"].as_u64().unwrap() > 0, "{req}");
+    // No request waited much past its 200 ms timeout (a loose bound: the machine is shared).
+    assert!(req["max_us"].as_u64().unwrap() < 2_000_000, "{req}");
+    assert_eq!(summary["fleet"]["stopped_early"], true);
+    let failures: u64 = summary["teacher_failures"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
+    assert_eq!(failures, req["failed"].as_u64().unwrap());
+}
+
+#[test]
+fn a_teacher_started_during_a_run_is_found_and_used() {
+    let dir = Scratch::new("fleet-new");
+    let ep = endpoint(free_port());
+    let _b = broker(&dir, &ep);
+    let mut a = long_agent(&dir, &ep);
+    wait_iterations(&mut a, 2000);
+    let _t = teacher(
+        &dir,
+        &ep,
+        "teachers",
+        &[
+            "--only",
+            "ProceduralTeacher1",
+            "--only",
+            "ProceduralTeacher3",
+        ],
+    );
+    let s = session(&ep);
+    let found = wait_registry(&s, |l| l.len() == 2, Duration::from_secs(5));
+    eprintln!("new teachers routable {found:?} after they said they serve");
+    let at_start = last_iteration(&a);
+    wait_iterations(&mut a, at_start + 4000);
+    assert!(a.terminate(READY), "agent:\n{}", a.log_text());
+    let summary = json(&dir.0.join("right/summary.json"));
+    let req = &summary["fleet"]["requests"];
+    assert!(
+        req["failed"].as_u64().unwrap() > 0,
+        "before the teachers came: {req}"
+    );
+    let answered = |n: &str| {
+        summary["teacher_requests"][n].as_u64().unwrap_or(0)
+            - summary["teacher_failures"][n].as_u64().unwrap_or(0)
+    };
+    assert!(
+        answered("ProceduralTeacher1") + answered("ProceduralTeacher3") > 0,
+        "{summary}"
+    );
+    assert_eq!(answered("ProceduralTeacher2"), 0, "it never came");
+}
+
+/// Sends a raw frame to a queryable and decodes the first reply.
+fn raw_ask(s: &zenoh::Session, key: &str, frame: Vec<u8>) -> Message {
+    let replies = s
+        .get(key)
+        .payload(frame)
+        .timeout(Duration::from_secs(2))
+        .wait()
+        .unwrap();
+    let reply = replies.recv().expect("a reply");
+    let sample = reply.result().expect("an ok reply");
+    wire::decode(&sample.payload().to_bytes()).unwrap()
+}
+
+fn error_code(m: &Message) -> ErrorCode {
+    match m {
+        Message::Error(e) => e.code,
+        other => panic!("expected an Error, got {other:?}"),
+    }
+}
+
+#[test]
+fn bad_frames_get_error_replies_and_every_process_keeps_serving() {
+    let dir = Scratch::new("fleet-protocol");
+    let ep = endpoint(free_port());
+    let mut b = broker(&dir, &ep);
+    let _t = teacher(&dir, &ep, "teachers", &[]);
+    let s = session(&ep);
+    wait_registry(&s, |l| l.len() == 8, READY);
+
+    let request = |space: Space, goal: Vec<f64>| {
+        wire::encode(&Message::DemoRequest(DemoRequest {
+            request_id: 1,
+            learner: "L".into(),
+            space,
+            goal,
+            kind: None,
+            teacher: None,
+        }))
+        .unwrap()
+    };
+    let good = request(Space::Omega1, vec![0.3, -0.1]);
+    // The space field sits after version (2), variant (4), request id (8), learner (8 + 1).
+    let mut wrong_dims = request(Space::Omega3, vec![0.3, -0.1, 0.3, -0.1]);
+    assert_eq!(wrong_dims[23], 3);
+    wrong_dims[23] = 1;
+    let mut nan = good.clone();
+    let n = nan.len();
+    // The goal's last value sits before the two one-byte `None`s of kind and teacher.
+    nan[n - 10..n - 2].copy_from_slice(&f64::NAN.to_le_bytes());
+    let mut version = good.clone();
+    version[0] = 2;
+    let teacher_key = keys::teacher_demo("simulation.ProceduralTeacher1").unwrap();
+    let mut bad_frames = 0;
+    for key in [keys::broker_demo(), teacher_key.clone()] {
+        assert_eq!(
+            error_code(&raw_ask(&s, &key, version.clone())),
+            ErrorCode::Version
+        );
+        assert_eq!(
+            error_code(&raw_ask(&s, &key, wrong_dims.clone())),
+            ErrorCode::Dimensions
+        );
+        assert_eq!(
+            error_code(&raw_ask(&s, &key, nan.clone())),
+            ErrorCode::NotFinite
+        );
+        assert_eq!(
+            error_code(&raw_ask(&s, &key, vec![1, 0, 9, 9])),
+            ErrorCode::Malformed
+        );
+        match raw_ask(&s, &key, good.clone()) {
+            Message::DemoReply(r) => assert_eq!(r.space, Space::Omega1),
+            other => panic!("{key}: expected a DemoReply, got {other:?}"),
+        }
+        if key == keys::broker_demo() {
+            bad_frames += 4;
+        }
+    }
+    // Malformed dataset queries, and records of wrong dimensions among good ones.
+    let q = keys::dataset_query("x").unwrap();
+    assert_eq!(
+        error_code(&raw_ask(&s, &q, vec![0xff; 40])),
+        ErrorCode::Version
+    );
+    bad_frames += 1;
+    let publish = |frame: Vec<u8>| {
+        s.put(keys::dataset_records("x").unwrap(), frame)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .wait()
+            .unwrap()
+    };
+    let record = |seq: u64| ProcedureRecordMsg {
+        seq,
+        spaces: [Space::Omega0, Space::Omega0],
+        subgoals: [vec![0.25, -0.1], vec![0.3, 0.2]],
+        len: 2,
+        outcomes: vec![(Space::Omega0, vec![0.3, 0.2])],
+    };
+    let batch = |records| ProcedureRecords {
+        learner: "x".into(),
+        setup: "simulation".into(),
+        records,
+    };
+    publish(wire::encode(&Message::ProcedureRecords(batch(vec![record(0)]))).unwrap());
+    let mut bad = wire::encode(&Message::ProcedureRecords(batch(vec![record(1)]))).unwrap();
+    let len = bad.len();
+    bad[len - 8..].copy_from_slice(&f64::INFINITY.to_le_bytes());
+    publish(bad);
+    publish(vec![1, 0, 4, 0, 0]);
+    bad_frames += 2;
+    publish(
+        wire::encode(&Message::ProcedureRecords(batch(vec![
+            record(1),
+            record(2),
+        ])))
+        .unwrap(),
+    );
+    let t = Instant::now();
+    let got = loop {
+        let got = fleet::dataset::fetch(&s, "x", 100, Duration::from_secs(2)).unwrap();
+        if got.len() == 3 || t.elapsed() > Duration::from_secs(10) {
+            break got;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    assert_eq!(got.iter().map(|r| r.seq).collect::<Vec<_>>(), vec![0, 1, 2]);
+
+    // The live-transfer teacher answers from the other learners' records, never one's own.
+    let live = |learner: &str| {
+        wire::encode(&Message::DemoRequest(DemoRequest {
+            request_id: 5,
+            learner: learner.into(),
+            space: Space::Omega0,
+            goal: vec![0.29, 0.21],
+            kind: None,
+            teacher: Some(wire::LIVE_TRANSFER_TEACHER.into()),
+        }))
+        .unwrap()
+    };
+    match raw_ask(&s, &keys::broker_demo(), live("y")) {
+        Message::DemoReply(r) => {
+            assert_eq!(r.teacher, wire::LIVE_TRANSFER_TEACHER);
+            assert_eq!(r.outcome, vec![0.3, 0.2]);
+            assert!(matches!(r.demo, wire::DemoBody::Procedure { .. }));
+        }
+        other => panic!("expected a live demonstration, got {other:?}"),
+    }
+    assert_eq!(
+        error_code(&raw_ask(&s, &keys::broker_demo(), live("x"))),
+        ErrorCode::NoTeacher
+    );
+    assert!(b.terminate(READY), "broker:\n{}", b.log_text());
+    let summary = json(&dir.0.join("broker/summary.json"));
+    assert_eq!(summary["bad_frames"], bad_frames, "{summary}");
+    assert_eq!(summary["datasets"]["x"]["records"], 3);
+}
