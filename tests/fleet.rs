@@ -448,3 +448,109 @@ fn bad_frames_get_error_replies_and_every_process_keeps_serving() {
     assert_eq!(summary["bad_frames"], bad_frames, "{summary}");
     assert_eq!(summary["datasets"]["x"]["records"], 3);
 }
+
+/// A teacher written from docs/protocol.md alone (raw zenoh and frames, none of sgim's teacher
+/// code), added to a learner with `--extra-teacher`: the broker routes to it and the learner
+/// uses its demonstrations.
+#[test]
+fn a_new_kind_of_teacher_process_joins_the_fleet() {
+    use common::teacher::TeacherKind;
+    use common::wire::{DemoBody, DemoReply, TeacherAnnouncement};
+    let dir = Scratch::new("fleet-extra");
+    let ep = endpoint(free_port());
+    let _b = broker(&dir, &ep);
+    let s = session(&ep);
+    let reply = |q: &zenoh::query::Query, m: &Message| {
+        q.reply(q.key_expr().clone(), wire::encode(m).unwrap())
+            .wait()
+            .unwrap();
+    };
+    let _info = s
+        .declare_queryable("sgim/teachers/MyTeacher/info")
+        .callback(move |q| {
+            let a = TeacherAnnouncement {
+                name: "MyTeacher".into(),
+                kind: TeacherKind::Procedure,
+                domains: vec![Space::Omega1],
+            };
+            reply(&q, &Message::TeacherAnnouncement(a))
+        })
+        .wait()
+        .unwrap();
+    let served = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let count = served.clone();
+    let _demo = s
+        .declare_queryable("sgim/teachers/MyTeacher/demo")
+        .callback(move |q| {
+            let Ok(Message::DemoRequest(r)) = wire::decode(&q.payload().unwrap().to_bytes()) else {
+                panic!("the broker forwards requests as they came");
+            };
+            count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            // Push the first object to the goal, then touch the goal: omega1 through omega0.
+            let m = Message::DemoReply(DemoReply {
+                request_id: r.request_id,
+                teacher: "MyTeacher".into(),
+                space: r.space,
+                outcome: r.goal.clone(),
+                demo: DemoBody::Procedure {
+                    spaces: [Space::Omega0, Space::Omega0],
+                    subgoals: [vec![0.25, -0.10], r.goal.clone()],
+                },
+            });
+            reply(&q, &m)
+        })
+        .wait()
+        .unwrap();
+    let _token = s
+        .liveliness()
+        .declare_token("sgim/teachers/MyTeacher")
+        .wait()
+        .unwrap();
+    wait_registry(
+        &s,
+        |l| l == ["MyTeacher".to_string()],
+        Duration::from_secs(5),
+    );
+    let mut a = Proc::start(
+        "agent",
+        &dir.0,
+        &[
+            "agent",
+            "--name",
+            "right",
+            "--setup",
+            SIMULATION,
+            "--algorithm",
+            "SGIM-PB",
+            "--iterations",
+            "3000",
+            "--seed",
+            "4",
+            "--out",
+            &dir.path("right"),
+            "--connect",
+            &ep,
+            "--no-record",
+            "--extra-teacher",
+            "MyTeacher:procedure:omega1",
+        ],
+    );
+    a.wait_ready(READY);
+    assert!(
+        a.wait_exit(Duration::from_secs(120)),
+        "agent:\n{}",
+        a.log_text()
+    );
+    let summary = json(&dir.0.join("right/summary.json"));
+    let asked = summary["teacher_requests"]["MyTeacher"]
+        .as_u64()
+        .unwrap_or(0);
+    assert!(asked > 0, "{summary}");
+    assert_eq!(
+        summary["teacher_failures"]["MyTeacher"]
+            .as_u64()
+            .unwrap_or(0),
+        0
+    );
+    assert_eq!(served.load(std::sync::atomic::Ordering::Relaxed), asked);
+}

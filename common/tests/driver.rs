@@ -113,12 +113,13 @@ fn joint_noise_changes_outcomes_reproducibly() {
 }
 
 #[test]
-fn the_physical_setup_drives_a_noisy_simulator_without_latency() {
+fn the_physical_setup_drives_the_simulator_without_latency() {
     let s = setup("physical");
     let d = &s.config.driver;
     assert_eq!(d.kind, "simulator");
     assert_eq!(d.latency_ms, 0.0, "tests stay fast");
-    assert!(d.joint_noise > 0.0 && d.joint_noise < 0.01);
+    // 0 so that the README's measured physical figures stay those of the shipped file.
+    assert_eq!(d.joint_noise, 0.0);
     let describe = s.driver().unwrap().describe();
     assert!(describe.contains("simulator"), "{describe}");
 }

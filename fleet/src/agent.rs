@@ -45,6 +45,10 @@ pub struct AgentSpec {
     pub live_transfer: bool,
     /// Its strategy cost (default: the algorithm's procedural-teacher cost).
     pub live_transfer_cost: Option<f64>,
+    /// Teachers of the fleet beyond the setup's (a new teacher process, in any language): each
+    /// is asked under its fleet name, and its strategy is kept if the algorithm asks teachers of
+    /// its kind or names it.
+    pub extra_teachers: Vec<TeacherInfo>,
     /// Publish new procedure records every N iterations.
     pub publish_every: usize,
     pub timeouts: Timeouts,
@@ -52,6 +56,36 @@ pub struct AgentSpec {
     pub dataset_batch: u32,
     pub record: RecordConfig,
     pub out: PathBuf,
+}
+
+/// An extra teacher from its command-line form `NAME:KIND:SPACE,SPACE...`
+/// (e.g. `MyTeacher:procedure:omega3,omega4`).
+pub fn parse_teacher(text: &str) -> Result<TeacherInfo, String> {
+    let parts: Vec<&str> = text.split(':').collect();
+    let [name, kind, spaces] = parts[..] else {
+        return Err(format!("`{text}`: expected NAME:KIND:SPACE,SPACE..."));
+    };
+    let kind = match kind {
+        "action" => TeacherKind::Action,
+        "procedure" => TeacherKind::Procedure,
+        k => {
+            return Err(format!(
+                "`{text}`: kind `{k}` is neither action nor procedure"
+            ))
+        }
+    };
+    let domains = spaces
+        .split(',')
+        .map(|s| {
+            common::Space::parse(s.trim())
+                .ok_or_else(|| format!("`{text}`: `{s}` is not an outcome space (omega0..omega5)"))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(TeacherInfo {
+        name: name.to_string(),
+        kind,
+        domains,
+    })
 }
 
 /// How long an agent waits for each kind of answer (docs/protocol.md, "Timeouts").
@@ -142,6 +176,22 @@ pub fn run_agent(
         .iter()
         .map(|t| remote(t.info().clone(), fleet_name(&setup.name, &t.info().name)))
         .collect();
+    for t in &spec.extra_teachers {
+        common::wire::keys::check_name(&t.name).map_err(FleetError::from)?;
+        if let Some(s) = t.domains.iter().find(|s| !world.has_space(**s)) {
+            return Err(AgentError::Spec(format!(
+                "extra teacher {}: {s} is not a space of setup {}",
+                t.name, setup.name
+            )));
+        }
+        if remote_teachers.iter().any(|r| r.info().name == t.name) {
+            return Err(AgentError::Spec(format!(
+                "extra teacher {}: the setup has a teacher of that name",
+                t.name
+            )));
+        }
+        remote_teachers.push(remote(t.clone(), t.name.clone()));
+    }
     if spec.live_transfer {
         remote_teachers.push(remote(
             TeacherInfo {

@@ -84,6 +84,9 @@ pub struct AgentSection {
     pub live_transfer: bool,
     pub live_transfer_cost: Option<f64>,
     pub publish_every: Option<usize>,
+    /// Teachers beyond the setup's, as NAME:KIND:SPACE,SPACE (`sgim agent --extra-teacher`).
+    #[serde(default)]
+    pub extra_teachers: Vec<String>,
     pub evaluate_every: Option<usize>,
     pub execution_sample: Option<usize>,
     pub demo_timeout_ms: Option<u64>,
@@ -165,6 +168,10 @@ impl FleetFile {
                         "agents[{i}].transfer_from: `{from}` is not another agent of this fleet"
                     )));
                 }
+            }
+            for (k, t) in a.extra_teachers.iter().enumerate() {
+                crate::agent::parse_teacher(t)
+                    .map_err(|e| bad(format!("agents[{i}].extra_teachers[{k}]: {e}")))?;
             }
             if a.iterations == 0 {
                 return Err(bad(format!("agents[{i}].iterations: at least 1")));
@@ -492,6 +499,9 @@ fn agent_args(a: &AgentSection, o: &Overrides, out: &Path) -> Vec<String> {
         "--demo-timeout-ms",
         a.demo_timeout_ms.map(|c| c.to_string()),
     );
+    for t in &a.extra_teachers {
+        v.extend(["--extra-teacher".into(), t.clone()]);
+    }
     if a.live_transfer {
         v.push("--live-transfer".into());
     }

@@ -34,6 +34,10 @@ pub struct Args {
     /// The LiveTransfer strategy's cost (default: the algorithm's procedural-teacher cost).
     #[arg(long)]
     live_transfer_cost: Option<f64>,
+    /// A teacher of the fleet beyond the setup's, as NAME:KIND:SPACE,SPACE (e.g.
+    /// MyTeacher:procedure:omega3); repeatable. Asked under NAME.
+    #[arg(long, value_parser = fleet::agent::parse_teacher)]
+    extra_teacher: Vec<common::teacher::TeacherInfo>,
     /// Publishes new procedure records every N iterations.
     #[arg(long, default_value_t = 100)]
     publish_every: usize,
@@ -72,6 +76,7 @@ pub fn run(a: Args) -> Result<()> {
         transfer_from: a.transfer_from,
         live_transfer: a.live_transfer,
         live_transfer_cost: a.live_transfer_cost,
+        extra_teachers: a.extra_teacher,
         publish_every: a.publish_every,
         timeouts: Timeouts {
             demo: Duration::from_millis(a.demo_timeout_ms),

@@ -1,0 +1,236 @@
+//! The fleet's figures on loopback, printed (a bench script, not criterion: each figure is a
+//! distribution or a side-by-side ratio). Broker, teachers and learner run in this process, each
+//! with its own zenoh session, talking over TCP on 127.0.0.1 (multicast scouting off).
+//!
+//! `cargo bench -p broker --bench fleet` (about 2 minutes). Figures:
+//! 1. a demonstration request through the broker: median, p99, max over 5,000 (and straight to
+//!    the teacher, for comparison);
+//! 2. the batch transfer of a 25,000-iteration dataset: records per second;
+//! 3. a learner in the fleet against the same learner in one process, same seed, side by side.
+
+use agents::algorithm::AlgorithmConfig;
+use agents::run::{self, RunContext, RunSpec};
+use agents::testbench::Testbench;
+use broker::{Broker, BrokerConfig};
+use common::wire::{keys, DemoRequest, Message};
+use common::{Setup, Space};
+use fleet::agent::{AgentSpec, Timeouts};
+use fleet::dataset::{self, DatasetPublisher};
+use fleet::teacher_server::TeacherServer;
+use fleet::Endpoints;
+use rand::Rng;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn open(file: &str, listen: Vec<String>, connect: Vec<String>) -> zenoh::Session {
+    fleet::session::open(
+        &root().join("configs/zenoh").join(file),
+        &Endpoints { listen, connect },
+    )
+    .unwrap()
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+fn main() {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let scratch = std::env::temp_dir().join(format!("sgim-bench-fleet-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&scratch);
+    let router = open("router.json5", vec![ep.clone()], vec![]);
+    let broker = Broker::start(
+        &router,
+        BrokerConfig {
+            store: scratch.join("datasets"),
+            forward_timeout: Duration::from_millis(150),
+            info_timeout: Duration::from_secs(1),
+        },
+    )
+    .unwrap();
+    let setup_path = root().join("configs/setups/simulation.toml");
+    let setup = Setup::load(&setup_path).unwrap();
+    let teachers = teachers::build_teachers(&setup).unwrap();
+    let tsession = open("client.json5", vec![], vec![ep.clone()]);
+    let _server = TeacherServer::start(&tsession, &setup.name, &teachers).unwrap();
+    let learner = open("client.json5", vec![], vec![ep.clone()]);
+    let t = Instant::now();
+    while fleet::launch::live_teachers(&learner)
+        .unwrap_or_default()
+        .len()
+        < teachers.len()
+    {
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "teachers not registered"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+
+    // 1. Demonstration requests.
+    let mut rng = common::seeded_rng(7);
+    let world = setup.world();
+    for (label, via_broker) in [
+        ("through the broker", true),
+        ("straight to the teacher", false),
+    ] {
+        let mut lat = Vec::new();
+        for i in 0..5500u64 {
+            let (name, space) = if i % 2 == 0 {
+                ("ProceduralTeacher3", Space::Omega3)
+            } else {
+                ("ActionTeacher1", Space::Omega1)
+            };
+            let b = world.bounds(space);
+            let goal: Vec<f64> = (0..space.dims())
+                .map(|d| rng.random_range(b.low[d]..=b.high[d]))
+                .collect();
+            let fleet_name = format!("{}.{name}", setup.name);
+            let m = Message::DemoRequest(DemoRequest {
+                request_id: i,
+                learner: "bench".into(),
+                space,
+                goal,
+                kind: None,
+                teacher: Some(fleet_name.clone()),
+            });
+            let key = if via_broker {
+                keys::broker_demo()
+            } else {
+                keys::teacher_demo(&fleet_name).unwrap()
+            };
+            let t = Instant::now();
+            let r = fleet::exchange::ask(&learner, &key, &m, Duration::from_millis(200)).unwrap();
+            let us = t.elapsed().as_secs_f64() * 1e6;
+            assert!(matches!(r, Message::DemoReply(_)), "{r:?}");
+            if i >= 500 {
+                lat.push(us); // the first 500 warm up
+            }
+        }
+        lat.sort_by(f64::total_cmp);
+        println!(
+            "demo request {label}: n {} median {:.0} us, p99 {:.0} us, max {:.0} us",
+            lat.len(),
+            percentile(&lat, 0.5),
+            percentile(&lat, 0.99),
+            lat[lat.len() - 1]
+        );
+    }
+
+    // 2. The batch transfer of a 25,000-iteration dataset.
+    let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
+    let ctx = RunContext {
+        setup: setup.clone(),
+        teachers: teachers.clone(),
+        testbench,
+    };
+    let spec = |iterations: usize| RunSpec {
+        algorithm: AlgorithmConfig::resolve("SGIM-PB").unwrap(),
+        run: 0,
+        iterations,
+        seed: 1,
+        evaluate_every: iterations,
+        execution_sample: 5,
+    };
+    let out = run::run(&ctx, &spec(25_000), None, &mut |_| {}).unwrap();
+    let mut publisher = DatasetPublisher::new(&learner, "right", &setup.name).unwrap();
+    let t = Instant::now();
+    publisher.publish(&out.procedures).unwrap();
+    let published = t.elapsed().as_secs_f64();
+    let n = out.procedures.len();
+    let t = Instant::now();
+    while broker
+        .stats()
+        .datasets
+        .get("right")
+        .map_or(0, |d| d.records)
+        < n
+    {
+        assert!(t.elapsed() < Duration::from_secs(30), "records not stored");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let stored = published + t.elapsed().as_secs_f64();
+    let mut rates = Vec::new();
+    for _ in 0..5 {
+        let t = Instant::now();
+        let got = dataset::fetch(&learner, "right", 2000, Duration::from_secs(2)).unwrap();
+        let s = t.elapsed().as_secs_f64();
+        assert_eq!(got.len(), n);
+        let transfer = dataset::to_transfer("right", &got, world).unwrap();
+        assert_eq!(transfer.len(), n);
+        rates.push(n as f64 / s);
+    }
+    rates.sort_by(f64::total_cmp);
+    println!(
+        "batch transfer of a 25,000-iteration dataset ({n} procedure records): median {:.0} records/s \
+         (min {:.0}); published and stored in {:.1} ms ({:.0} records/s)",
+        rates[2],
+        rates[0],
+        stored * 1e3,
+        n as f64 / stored
+    );
+
+    // 3. The same learner in the fleet and in one process, alternated.
+    let iterations = 10_000;
+    let stop = AtomicBool::new(false);
+    let mut single = Vec::new();
+    let mut fleet = Vec::new();
+    for round in 0..3 {
+        let o = run::run(&ctx, &spec(iterations), None, &mut |_| {}).unwrap();
+        single.push(o.wall_seconds);
+        let agent = AgentSpec {
+            name: format!("bench{round}"),
+            setup: setup_path.clone(),
+            algorithm: "SGIM-PB".into(),
+            iterations,
+            seed: 1,
+            evaluate_every: iterations,
+            execution_sample: 5,
+            transfer_from: None,
+            live_transfer: false,
+            live_transfer_cost: None,
+            extra_teachers: Vec::new(),
+            publish_every: 100,
+            timeouts: Timeouts::default(),
+            dataset_batch: 2000,
+            record: agents::record::RecordConfig {
+                enabled: false,
+                trace_every: 0,
+            },
+            out: scratch.join(format!("agent{round}")),
+        };
+        let s = fleet::agent::run_agent(&learner, &agent, &stop).unwrap();
+        assert_eq!(s["fleet"]["requests"]["failed"], 0);
+        assert_eq!(
+            s["final_error"]["all"].as_f64().unwrap(),
+            o.evaluations.last().unwrap().1.all,
+            "the fleet agent learns what the one-process learner learns"
+        );
+        fleet.push(s["wall_seconds"].as_f64().unwrap());
+    }
+    let per_it = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v[1] / iterations as f64 * 1e6
+    };
+    println!(
+        "SGIM-PB, {iterations} iterations, seed 1, median of 3 alternated: one process {:.1} us/iteration, \
+         fleet agent {:.1} us/iteration: ratio {:.3}",
+        per_it(&single),
+        per_it(&fleet),
+        per_it(&fleet) / per_it(&single)
+    );
+    drop(broker);
+    let _ = std::fs::remove_dir_all(&scratch);
+}
