@@ -25,6 +25,7 @@ fn sgim_pb_ends_lowest_and_random_actions_never_reach_the_complex_spaces() {
     let teachers = teachers::build_teachers(&setup).unwrap();
     let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
     let ctx = RunContext {
+        driver: None,
         setup,
         teachers,
         testbench,

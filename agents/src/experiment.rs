@@ -305,6 +305,7 @@ impl Experiment {
         let teachers = teachers::build_teachers(&self.setup)?;
         let testbench = Arc::new(Testbench::build(&self.setup, &teachers)?);
         let ctx = RunContext {
+            driver: None,
             setup: self.setup.clone(),
             teachers,
             testbench,
@@ -333,6 +334,7 @@ impl Experiment {
             Some(Source::Run { setup, spec }) => {
                 let src_teachers = teachers::build_teachers(setup)?;
                 let src_ctx = RunContext {
+                    driver: None,
                     testbench: Arc::new(Testbench::build(setup, &src_teachers)?),
                     setup: (**setup).clone(),
                     teachers: src_teachers,

@@ -16,8 +16,15 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
+/// Builds the robot driver a run's learner executes its actions with.
+pub type DriverFactory =
+    Arc<dyn Fn() -> Result<Box<dyn common::RobotDriver>, common::DriverError> + Send + Sync>;
+
 /// What a run is given, shared by the runs of an experiment.
 pub struct RunContext {
+    /// The robot driver, when it is not the setup's own (`Setup::driver`): drivers that need
+    /// more than the setup, such as a real robot's over the network, come from here.
+    pub driver: Option<DriverFactory>,
     pub setup: Setup,
     pub teachers: Vec<Arc<dyn Teacher>>,
     pub testbench: Arc<Testbench>,
@@ -144,7 +151,10 @@ pub fn run_hooked(
         &teachers,
         transfer,
         spec.seed,
-        ctx.setup.driver()?,
+        match &ctx.driver {
+            Some(f) => f()?,
+            None => ctx.setup.driver()?,
+        },
     )?;
     if let Some(r) = recorder.as_deref_mut() {
         r.start(&learner);

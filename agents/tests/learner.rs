@@ -24,6 +24,7 @@ fn context(name: &str) -> &'static RunContext {
         let teachers = teachers::build_teachers(&setup).unwrap();
         let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
         Box::leak(Box::new(RunContext {
+            driver: None,
             setup,
             teachers,
             testbench,

@@ -21,6 +21,7 @@ fn context(name: &str) -> RunContext {
     let teachers = teachers::build_teachers(&setup).unwrap();
     let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
     RunContext {
+        driver: None,
         setup,
         teachers,
         testbench,

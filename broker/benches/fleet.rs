@@ -131,6 +131,7 @@ fn main() {
     // 2. The batch transfer of a 25,000-iteration dataset.
     let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
     let ctx = RunContext {
+        driver: None,
         setup: setup.clone(),
         teachers: teachers.clone(),
         testbench,

@@ -225,6 +225,7 @@ pub fn run_agent(
     let fetch_seconds = fetch_start.elapsed().as_secs_f64();
 
     let ctx = RunContext {
+        driver: None,
         setup,
         teachers: remote_teachers,
         testbench,

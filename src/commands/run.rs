@@ -64,6 +64,7 @@ pub fn run(a: Args) -> Result<()> {
     let teachers = teachers::build_teachers(&setup).context("building the setup's teachers")?;
     let testbench = Arc::new(Testbench::build(&setup, &teachers)?);
     let ctx = RunContext {
+        driver: None,
         setup,
         teachers,
         testbench,
