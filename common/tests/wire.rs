@@ -67,6 +67,11 @@ fn samples() -> Vec<Message> {
             from_seq: 5,
             max_records: 1000,
         }),
+        Message::DatasetAck(DatasetAck {
+            learner: "right-arm".into(),
+            next_seq: 1200,
+            gap: true,
+        }),
         Message::TeacherList(TeacherList {
             teachers: vec![TeacherAnnouncement {
                 name: "simulation.ProceduralTeacher1".into(),
@@ -204,7 +209,7 @@ proptest! {
     }
 
     #[test]
-    fn corrupted_frames_never_panic(i in 0usize..9, flips in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..6)) {
+    fn corrupted_frames_never_panic(i in 0usize..10, flips in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..6)) {
         let mut f = encode(&samples()[i]).unwrap();
         for (at, v) in flips {
             let n = f.len();

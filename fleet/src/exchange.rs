@@ -122,5 +122,6 @@ pub fn message_name(m: &Message) -> &'static str {
         Message::DatasetQuery(_) => "DatasetQuery",
         Message::TeacherList(_) => "TeacherList",
         Message::Repertoire(_) => "Repertoire",
+        Message::DatasetAck(_) => "DatasetAck",
     }
 }

@@ -63,6 +63,11 @@ pub fn dataset_records(learner: &str) -> Result<String, NameError> {
     Ok(format!("{ROOT}/datasets/{}/records", check_name(learner)?))
 }
 
+/// Where the broker acknowledges a learner's records: `sgim/datasets/LEARNER/ack`.
+pub fn dataset_ack(learner: &str) -> Result<String, NameError> {
+    Ok(format!("{ROOT}/datasets/{}/ack", check_name(learner)?))
+}
+
 /// Every learner's records, for the broker's subscriber.
 pub fn all_dataset_records() -> String {
     format!("{ROOT}/datasets/*/records")

@@ -25,6 +25,9 @@ pub enum Message {
     TeacherList(TeacherList),
     /// 7: a teacher's whole repertoire (the Teachers baseline preloads it).
     Repertoire(Repertoire),
+    /// 8: the broker's acknowledgement of a learner's records: every record before `next_seq` is
+    /// on disk.
+    DatasetAck(DatasetAck),
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -131,6 +134,15 @@ pub struct DatasetQuery {
     pub max_records: u32,
 }
 
+/// Records 0..next_seq of `learner` are stored and synced to disk. `gap`: the last batch began
+/// after next_seq (records were lost on the way, or the broker restarted): resend from next_seq.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatasetAck {
+    pub learner: String,
+    pub next_seq: u64,
+    pub gap: bool,
+}
+
 /// The live teachers the broker routes to, in name order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TeacherList {
@@ -172,7 +184,7 @@ impl Message {
         match self {
             Message::DemoRequest(r) => check_values("goal", r.space, &r.goal),
             Message::DemoReply(r) => r.validate(),
-            Message::Error(_) | Message::DatasetQuery(_) => Ok(()),
+            Message::Error(_) | Message::DatasetQuery(_) | Message::DatasetAck(_) => Ok(()),
             Message::TeacherAnnouncement(a) => a.validate(),
             Message::TeacherList(l) => l.teachers.iter().try_for_each(|a| a.validate()),
             Message::Repertoire(r) => r.demos.iter().try_for_each(|d| d.validate()),
