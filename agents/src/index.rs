@@ -8,6 +8,8 @@
 //! and a query visits O(log n) trees.
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use serde::ser::SerializeSeq;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::num::NonZero;
 
 /// Points scanned linearly before they become a tree.
@@ -178,10 +180,110 @@ impl OutcomeIndex {
     }
 }
 
+/// A checkpoint keeps an index as its points and items, in insertion order (`dims` coordinates
+/// per point): inserting them again into an empty index rebuilds the same trees at the same
+/// moments, so that a restored index answers bit for bit as the saved one did.
+impl Serialize for OutcomeIndex {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        struct Flat<'a>(&'a [[f64; 4]], usize);
+        impl Serialize for Flat<'_> {
+            fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                let mut seq = s.serialize_seq(Some(self.0.len() * self.1))?;
+                for p in self.0 {
+                    for v in &p[..self.1] {
+                        seq.serialize_element(v)?;
+                    }
+                }
+                seq.end()
+            }
+        }
+        #[derive(Serialize)]
+        struct Repr<'a> {
+            dims: usize,
+            coords: Flat<'a>,
+            items: &'a [u32],
+        }
+        Repr {
+            dims: self.dims,
+            coords: Flat(&self.points, self.dims),
+            items: &self.items,
+        }
+        .serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for OutcomeIndex {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        #[derive(Deserialize)]
+        struct Repr {
+            dims: usize,
+            coords: Vec<f64>,
+            items: Vec<u32>,
+        }
+        let r = Repr::deserialize(d)?;
+        if !(2..=4).contains(&r.dims) {
+            return Err(D::Error::custom(format!(
+                "an index of {} dimensions (2 to 4 expected)",
+                r.dims
+            )));
+        }
+        if r.coords.len() != r.items.len() * r.dims {
+            return Err(D::Error::custom(format!(
+                "an index of {} items has {} coordinates ({} expected)",
+                r.items.len(),
+                r.coords.len(),
+                r.items.len() * r.dims
+            )));
+        }
+        if let Some(v) = r.coords.iter().find(|v| !v.is_finite()) {
+            return Err(D::Error::custom(format!(
+                "an indexed point has coordinate {v}"
+            )));
+        }
+        let mut idx = OutcomeIndex::new(r.dims);
+        for (p, item) in r.coords.chunks_exact(r.dims).zip(r.items) {
+            idx.insert(p, item);
+        }
+        Ok(idx)
+    }
+}
+
+impl OutcomeIndex {
+    /// Dimensions of its points.
+    pub fn dims(&self) -> usize {
+        self.dims
+    }
+
+    /// The largest item id stored, if any (a restored memory checks its ids with it).
+    pub fn max_item(&self) -> Option<u32> {
+        self.items.iter().copied().max()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn a_restored_index_answers_bit_for_bit() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let mut idx = OutcomeIndex::new(3);
+        for i in 0..1500u32 {
+            let p: Vec<f64> = (0..3).map(|_| rng.random_range(0.0..1.0)).collect();
+            idx.insert(&p, i);
+        }
+        let bytes = bincode::serde::encode_to_vec(&idx, bincode::config::standard()).unwrap();
+        let (back, _): (OutcomeIndex, usize) =
+            bincode::serde::decode_from_slice(&bytes, bincode::config::standard()).unwrap();
+        assert_eq!(back.levels.len(), idx.levels.len());
+        assert_eq!(back.covered, idx.covered);
+        for _ in 0..200 {
+            let q: Vec<f64> = (0..3).map(|_| rng.random_range(0.0..1.0)).collect();
+            assert_eq!(back.nearest(&q, 5), idx.nearest(&q, 5));
+        }
+    }
 
     #[test]
     fn matches_brute_force_with_duplicates_and_rebuilds() {

@@ -8,16 +8,19 @@
 use common::outcome::MAX_DIMS;
 use common::Space;
 use rand::Rng;
+use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 struct Point {
     x: [f64; MAX_DIMS],
     strategy: u16,
     interest: f64,
 }
 
-#[derive(Debug, Clone, Default)]
+/// The running sum is kept as it is (not summed again), so that a checkpoint restores the same
+/// means bit for bit.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 struct Recent {
     values: VecDeque<f64>,
     sum: f64,
@@ -42,7 +45,7 @@ impl Recent {
 }
 
 /// A region of one space: a box of normalised coordinates.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Region {
     pub low: [f64; MAX_DIMS],
     pub high: [f64; MAX_DIMS],
@@ -74,7 +77,7 @@ impl Region {
     }
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 enum Node {
     Leaf(usize),
     Split {
@@ -85,7 +88,7 @@ enum Node {
     },
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct SpaceMap {
     space: Space,
     dims: usize,
@@ -109,6 +112,56 @@ impl SpaceMap {
         }
     }
 
+    /// Checks a map read from a checkpoint: children after their parent (no cycle), every
+    /// region in exactly one leaf, strategies and values in range.
+    fn check(&self, n_strategies: usize) -> Result<(), String> {
+        let bad = |what: &str| Err(format!("the interest map of {}: {what}", self.space));
+        if self.nodes.is_empty() || self.regions.is_empty() {
+            return bad("no region");
+        }
+        let mut leaves = vec![0usize; self.regions.len()];
+        for (i, n) in self.nodes.iter().enumerate() {
+            match *n {
+                Node::Leaf(r) if r < leaves.len() => leaves[r] += 1,
+                Node::Leaf(_) => return bad("a leaf names a region that does not exist"),
+                Node::Split {
+                    dim,
+                    value,
+                    left,
+                    right,
+                } => {
+                    if dim >= self.dims
+                        || !value.is_finite()
+                        || left <= i
+                        || right <= i
+                        || left >= self.nodes.len()
+                        || right >= self.nodes.len()
+                    {
+                        return bad("a malformed split");
+                    }
+                }
+            }
+        }
+        if leaves.iter().any(|&c| c != 1) {
+            return bad("a region is not in exactly one leaf");
+        }
+        for r in &self.regions {
+            if r.recent.len() != n_strategies {
+                return bad("a region's interests are not one per strategy");
+            }
+            let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+            if !finite(&r.low) || !finite(&r.high) {
+                return bad("a region's bounds are not finite");
+            }
+            if r.points.iter().any(|p| {
+                p.strategy as usize >= n_strategies || !p.interest.is_finite() || !finite(&p.x)
+            }) {
+                return bad("a point has a strategy or a value out of range");
+            }
+        }
+        Ok(())
+    }
+
     fn node_of_region(&self, region: usize) -> usize {
         self.nodes
             .iter()
@@ -117,8 +170,9 @@ impl SpaceMap {
     }
 }
 
-/// The interest map of a learner.
-#[derive(Debug, Clone)]
+/// The interest map of a learner. Serialisable whole, for checkpoints
+/// ([`InterestMap::restore`] checks what it reads).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct InterestMap {
     maps: Vec<SpaceMap>,
     /// allowed[space][strategy]
@@ -257,6 +311,35 @@ impl InterestMap {
             goal: self.uniform_in(m, &m.regions[r], rng),
             strategy: s,
         })
+    }
+
+    /// Replaces this map's regions and points with those of `saved` (a checkpoint's), after
+    /// checking that it is a map of the same spaces, strategies and parameters and that its trees
+    /// are well formed (no panic nor endless walk on a bad file).
+    pub fn restore(&mut self, saved: InterestMap) -> Result<(), String> {
+        if saved.allowed != self.allowed || saved.n_strategies != self.n_strategies {
+            return Err("its strategies per space differ from this learner's".into());
+        }
+        if saved.window != self.window
+            || saved.split != self.split
+            || saved.uniform.to_bits() != self.uniform.to_bits()
+            || saved.min_width.to_bits() != self.min_width.to_bits()
+        {
+            return Err(
+                "its window, split or uniform parameters differ from this learner's".into(),
+            );
+        }
+        if saved.maps.len() != self.maps.len() {
+            return Err("its spaces differ from this learner's".into());
+        }
+        for (a, b) in saved.maps.iter().zip(&self.maps) {
+            if a.space != b.space || a.dims != b.dims {
+                return Err("its spaces differ from this learner's".into());
+            }
+            a.check(self.n_strategies)?;
+        }
+        self.maps = saved.maps;
+        Ok(())
     }
 
     /// Adds a point of `space` (normalised coordinates) with the interest it got from `strategy`.

@@ -81,7 +81,7 @@ pub struct EpisodeReport {
 }
 
 /// Counters a run reports.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LearnerStats {
     pub teacher_requests: BTreeMap<String, usize>,
     pub teacher_failures: BTreeMap<String, usize>,
@@ -102,6 +102,34 @@ pub struct Learner {
     map: InterestMap,
     iteration: usize,
     stats: LearnerStats,
+}
+
+/// What a checkpoint keeps of a learner (borrowed when written; see [`crate::checkpoint`]):
+/// its iteration, generator, counters, memory and interest map. Its world, driver, strategies
+/// and teachers come from the run's setup and algorithm again.
+#[derive(serde::Serialize)]
+pub(crate) struct LearnerStateRef<'a> {
+    iteration: usize,
+    rng: crate::checkpoint::RngState,
+    stats: &'a LearnerStats,
+    memory: crate::memory::MemoryRef<'a>,
+    map: &'a InterestMap,
+}
+
+/// A learner's state read from a checkpoint, for [`Learner::restore`].
+#[derive(serde::Deserialize)]
+pub struct LearnerState {
+    iteration: usize,
+    rng: crate::checkpoint::RngState,
+    stats: LearnerStats,
+    memory: crate::memory::MemoryState,
+    map: InterestMap,
+}
+
+impl LearnerState {
+    pub fn iteration(&self) -> usize {
+        self.iteration
+    }
 }
 
 fn all_bounds(world: &World) -> [Bounds; N_SPACES] {
@@ -242,6 +270,38 @@ impl Learner {
     /// Whether the learner learns at all (the Teachers baseline does not).
     pub fn learns(&self) -> bool {
         !self.config.preload_action_teachers
+    }
+
+    /// What a checkpoint keeps of this learner.
+    pub(crate) fn state(&self) -> LearnerStateRef<'_> {
+        LearnerStateRef {
+            iteration: self.iteration,
+            rng: crate::checkpoint::RngState::of(&self.rng),
+            stats: &self.stats,
+            memory: self.memory.state(),
+            map: &self.map,
+        }
+    }
+
+    /// Continues from a checkpoint's state: this learner, built for the same run (setup,
+    /// algorithm, teachers, transferred dataset), takes its iteration, generator, counters,
+    /// memory (its transferred records stay its own) and interest map. An error says what does
+    /// not fit, and leaves the learner as it was or partly restored: do not use it then.
+    pub fn restore(&mut self, state: LearnerState) -> Result<(), String> {
+        let transferred = self.stats.transferred_procedures;
+        if state.stats.transferred_procedures != transferred {
+            return Err(format!(
+                "it was given {} transferred procedures, this run {transferred}",
+                state.stats.transferred_procedures
+            ));
+        }
+        self.map.restore(state.map)?;
+        self.memory
+            .restore(state.memory, self.world.primitive_dim())?;
+        self.rng = state.rng.to_rng();
+        self.iteration = state.iteration;
+        self.stats = state.stats;
+        Ok(())
     }
 
     /// M(goal), exploiting the memory.

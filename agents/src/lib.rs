@@ -14,9 +14,11 @@
 //! - [`testbench`] and [`evaluation`]: the goals and the errors (coverage and execution modes).
 //! - [`transfer`]: SGIM-TL's procedure datasets as MCAP files.
 //! - [`run`] and [`experiment`]: a run's outputs (CSV, JSON) and experiments of many runs.
+//! - [`checkpoint`]: a run's whole state in one file, written atomically, to resume it.
 //! - [`record`]: a run recorded as MCAP (episodes, evaluations, interest map, teachers, 3D replay).
 
 pub mod algorithm;
+pub mod checkpoint;
 pub mod competence;
 pub mod evaluation;
 pub mod experiment;

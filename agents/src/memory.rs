@@ -9,11 +9,12 @@
 use crate::index::{Neighbour, OutcomeIndex};
 use common::outcome::{Bounds, MAX_DIMS, N_SPACES};
 use common::teacher::Procedure;
-use common::{Action, Outcomes, Space};
+use common::{Action, Outcome, Outcomes, Space};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// One step of an executed action: the prefix of `len` primitives of episode `episode`. Its
 /// outcomes live in the indexes (see [`Memory::add_episode`]).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Record {
     pub episode: u32,
     pub len: u32,
@@ -26,6 +27,97 @@ pub struct ProcedureRecord {
     pub procedure: Procedure,
     pub len: usize,
     pub outcomes: Outcomes,
+}
+
+/// A procedure record as a checkpoint keeps it: its outcomes as (space, coordinates) pairs.
+#[derive(Serialize)]
+struct ProcedureRecordRef<'a> {
+    procedure: &'a Procedure,
+    len: usize,
+    outcomes: Vec<(Space, &'a [f64])>,
+}
+
+#[derive(Deserialize)]
+struct ProcedureRecordRepr {
+    procedure: Procedure,
+    len: usize,
+    outcomes: Vec<(Space, Vec<f64>)>,
+}
+
+impl Serialize for ProcedureRecord {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        ProcedureRecordRef {
+            procedure: &self.procedure,
+            len: self.len,
+            outcomes: self
+                .outcomes
+                .iter()
+                .map(|(sp, o)| (sp, o.as_slice()))
+                .collect(),
+        }
+        .serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for ProcedureRecord {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let r = ProcedureRecordRepr::deserialize(d)?;
+        for (s, g) in r.procedure.spaces.iter().zip(&r.procedure.subgoals) {
+            if g.len() != s.dims() || g.iter().any(|v| !v.is_finite()) {
+                return Err(D::Error::custom(format!(
+                    "a procedure's subgoal in {s} has {} coordinates, {} finite ones expected",
+                    g.len(),
+                    s.dims()
+                )));
+            }
+        }
+        let mut outcomes = Outcomes::default();
+        for (s, v) in &r.outcomes {
+            if v.len() != s.dims() || v.iter().any(|x| !x.is_finite()) {
+                return Err(D::Error::custom(format!(
+                    "a procedure's outcome in {s} has {} coordinates, {} finite ones expected",
+                    v.len(),
+                    s.dims()
+                )));
+            }
+            outcomes.set(*s, Some(Outcome::new(v)));
+        }
+        Ok(ProcedureRecord {
+            procedure: r.procedure,
+            len: r.len,
+            outcomes,
+        })
+    }
+}
+
+/// What a checkpoint keeps of a memory: everything but the bounds and gamma (the run's
+/// parameters) and the transferred dataset (given again at resume). The indexes are stored as
+/// their points and rebuilt by inserting them again ([`OutcomeIndex`]'s serde).
+#[derive(Serialize)]
+pub(crate) struct MemoryRef<'a> {
+    actions: &'a [Action],
+    records: &'a [Record],
+    action_index: &'a [OutcomeIndex],
+    procedures: &'a [ProcedureRecord],
+    procedure_index: &'a [OutcomeIndex],
+}
+
+/// An action as stored (checked again when restored).
+#[derive(Deserialize)]
+struct ActionRepr {
+    dim: usize,
+    params: Vec<f64>,
+}
+
+/// A memory read from a checkpoint, checked by [`Memory::restore`].
+#[derive(Deserialize)]
+pub struct MemoryState {
+    actions: Vec<ActionRepr>,
+    records: Vec<Record>,
+    action_index: Vec<OutcomeIndex>,
+    procedures: Vec<ProcedureRecord>,
+    procedure_index: Vec<OutcomeIndex>,
 }
 
 /// A stored candidate found near a goal, with its performance d * gamma^n and its outcome
@@ -72,6 +164,75 @@ impl Memory {
             transferred: Vec::new(),
             transferred_index: indexes(),
         }
+    }
+
+    /// What a checkpoint keeps of this memory.
+    pub(crate) fn state(&self) -> MemoryRef<'_> {
+        MemoryRef {
+            actions: &self.actions,
+            records: &self.records,
+            action_index: &self.action_index,
+            procedures: &self.procedures,
+            procedure_index: &self.procedure_index,
+        }
+    }
+
+    /// Replaces this memory's own records (not the transferred ones) with a checkpoint's, after
+    /// checking that they fit together and this robot (`primitive_dim` parameters per
+    /// primitive): an error says what does not.
+    pub fn restore(&mut self, state: MemoryState, primitive_dim: usize) -> Result<(), String> {
+        let mut actions = Vec::with_capacity(state.actions.len());
+        for (i, a) in state.actions.into_iter().enumerate() {
+            if a.dim != primitive_dim {
+                return Err(format!(
+                    "episode {i}'s primitives have {} parameters, this robot's have {primitive_dim}",
+                    a.dim
+                ));
+            }
+            actions.push(Action::new(a.dim, a.params).map_err(|e| format!("episode {i}: {e}"))?);
+        }
+        for (i, r) in state.records.iter().enumerate() {
+            let ok = actions
+                .get(r.episode as usize)
+                .is_some_and(|a| r.len >= 1 && r.len as usize <= a.len());
+            if !ok {
+                return Err(format!(
+                    "record {i} is step {} of episode {}, which does not exist",
+                    r.len, r.episode
+                ));
+            }
+        }
+        for (what, index, n) in [
+            ("action", &state.action_index, state.records.len()),
+            ("procedure", &state.procedure_index, state.procedures.len()),
+        ] {
+            if index.len() != N_SPACES {
+                return Err(format!(
+                    "{} {what} indexes, {N_SPACES} expected",
+                    index.len()
+                ));
+            }
+            for (s, idx) in Space::ALL.iter().zip(index) {
+                if idx.dims() != s.dims() {
+                    return Err(format!(
+                        "the {what} index of {s} has {} dimensions, {} expected",
+                        idx.dims(),
+                        s.dims()
+                    ));
+                }
+                if idx.max_item().is_some_and(|m| m as usize >= n) {
+                    return Err(format!(
+                        "the {what} index of {s} names a record beyond the {n} stored"
+                    ));
+                }
+            }
+        }
+        self.actions = actions;
+        self.records = state.records;
+        self.action_index = state.action_index;
+        self.procedures = state.procedures;
+        self.procedure_index = state.procedure_index;
+        Ok(())
     }
 
     /// gamma of perf = d * gamma^n.

@@ -4,6 +4,7 @@
 //! experiment's files.
 
 use crate::algorithm::AlgorithmConfig;
+use crate::checkpoint::{self, Checkpoint, CheckpointError, RunIdentity};
 use crate::evaluation::{self, Errors};
 use crate::learner::{Learner, LearnerError, TransferRecord};
 use crate::record::{Recorder, RunMeta};
@@ -12,7 +13,7 @@ use common::teacher::Teacher;
 use common::{Setup, Space};
 use serde_json::{json, Value};
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -128,6 +129,98 @@ pub fn record_meta(ctx: &RunContext, spec: &RunSpec) -> RunMeta {
     }
 }
 
+/// The run's progress besides its learner: what a checkpoint keeps of it.
+pub(crate) struct Progress {
+    pub(crate) evaluations: Vec<(usize, Errors)>,
+    pub(crate) executions: Vec<(usize, Errors)>,
+    pub(crate) choices: Vec<(usize, Space, String)>,
+    /// The evaluation's own generator: evaluating never changes the learning.
+    pub(crate) eval_rng: common::Rng,
+}
+
+/// Where and how often a run writes its checkpoint ([`crate::checkpoint`]).
+#[derive(Debug, Clone, Default)]
+pub struct CheckpointConfig {
+    /// The folder of `checkpoint.bin` (a run's output folder).
+    pub dir: PathBuf,
+    /// A checkpoint after every `every` iterations (0: only when the hook stops the run), and
+    /// one when the hook stops the run (SIGINT, SIGTERM). Never after the last iteration.
+    pub every: usize,
+    /// Stored with the checkpoint for the caller (`sgim run` keeps its flags there).
+    pub args: Vec<(String, String)>,
+}
+
+/// What checkpointing cost a run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CheckpointStats {
+    pub written: usize,
+    pub last_bytes: u64,
+    pub last_write_seconds: f64,
+    pub write_seconds: f64,
+    /// The iterations done by the checkpoint this run resumed from.
+    pub resumed_from: Option<usize>,
+}
+
+fn new_learner(
+    ctx: &RunContext,
+    spec: &RunSpec,
+    transfer: Option<&[TransferRecord]>,
+    recorder: Option<&Recorder>,
+) -> Result<Learner, LearnerError> {
+    // A recorded run asks its teachers through wrappers that note each exchange; the answers,
+    // and so the run, are the same.
+    let teachers = match recorder {
+        Some(r) => r.teachers(&ctx.teachers),
+        None => ctx.teachers.clone(),
+    };
+    Learner::new_with_driver(
+        ctx.setup.world().clone(),
+        spec.algorithm.clone(),
+        &teachers,
+        transfer,
+        spec.seed,
+        match &ctx.driver {
+            Some(f) => f()?,
+            None => ctx.setup.driver()?,
+        },
+    )
+}
+
+fn evaluate(
+    ctx: &RunContext,
+    sample: &[&crate::testbench::Goal],
+    learner: &Learner,
+    it: usize,
+    progress: &mut Progress,
+    recorder: Option<&mut Recorder>,
+) {
+    let coverage = evaluation::coverage(learner, &ctx.testbench.goals);
+    let execution = evaluation::execution(learner, sample.iter().copied(), &mut progress.eval_rng);
+    if let Some(r) = recorder {
+        r.evaluation(it, &coverage, &execution, learner);
+    }
+    progress.evaluations.push((it, coverage));
+    progress.executions.push((it, execution));
+}
+
+/// A fresh run's progress: evaluated at iteration 0.
+fn fresh_progress(
+    ctx: &RunContext,
+    spec: &RunSpec,
+    sample: &[&crate::testbench::Goal],
+    learner: &Learner,
+    recorder: Option<&mut Recorder>,
+) -> Progress {
+    let mut p = Progress {
+        evaluations: Vec::new(),
+        executions: Vec::new(),
+        choices: Vec::with_capacity(spec.iterations),
+        eval_rng: common::seeded_rng(spec.seed ^ 0x5eed_e7a1),
+    };
+    evaluate(ctx, sample, learner, 0, &mut p, recorder);
+    p
+}
+
 /// The run itself. `hook` sees the learner after every iteration (a fleet agent publishes its new
 /// procedure records from there) and stops the run by returning false: the run then ends at that
 /// iteration, evaluated, with its outputs complete for the iterations done.
@@ -139,48 +232,114 @@ pub fn run_hooked(
     mut recorder: Option<&mut Recorder>,
 ) -> Result<RunOutput, LearnerError> {
     let start = Instant::now();
-    // A recorded run asks its teachers through wrappers that note each exchange; the answers,
-    // and so the run, are the same.
-    let teachers = match recorder.as_deref() {
-        Some(r) => r.teachers(&ctx.teachers),
-        None => ctx.teachers.clone(),
-    };
-    let mut learner = Learner::new_with_driver(
-        ctx.setup.world().clone(),
-        spec.algorithm.clone(),
-        &teachers,
-        transfer,
-        spec.seed,
-        match &ctx.driver {
-            Some(f) => f()?,
-            None => ctx.setup.driver()?,
-        },
-    )?;
+    let learner = new_learner(ctx, spec, transfer, recorder.as_deref())?;
     if let Some(r) = recorder.as_deref_mut() {
         r.start(&learner);
     }
-    // The evaluation's own generator: evaluating never changes the learning.
-    let mut eval_rng = common::seeded_rng(spec.seed ^ 0x5eed_e7a1);
     let sample = ctx.testbench.sample(spec.execution_sample);
-    let mut evaluations = Vec::new();
-    let mut executions = Vec::new();
-    let mut choices = Vec::with_capacity(spec.iterations);
-    let every = spec.evaluate_every.max(1);
-    let mut evaluate =
-        |learner: &Learner, it: usize, rng: &mut common::Rng, recorder: Option<&mut Recorder>| {
-            let coverage = evaluation::coverage(learner, &ctx.testbench.goals);
-            let execution = evaluation::execution(learner, sample.iter().copied(), rng);
-            if let Some(r) = recorder {
-                r.evaluation(it, &coverage, &execution, learner);
+    let progress = fresh_progress(ctx, spec, &sample, &learner, recorder.as_deref_mut());
+    let never = &mut |_: &Learner, _: &Progress, _: usize| Ok(());
+    run_loop::<LearnerError>(
+        ctx, spec, &sample, learner, progress, 0, start, hook, recorder, never, None,
+    )
+}
+
+/// [`run_hooked`] with checkpoints (`checkpoints`), or going on from one (`resume`, refused if
+/// another run wrote it). A resumed run ends with the same outputs as an uninterrupted one.
+pub fn run_resumable(
+    ctx: &RunContext,
+    spec: &RunSpec,
+    transfer: Option<&[TransferRecord]>,
+    hook: &mut dyn FnMut(&Learner, usize) -> bool,
+    mut recorder: Option<&mut Recorder>,
+    checkpoints: Option<&CheckpointConfig>,
+    resume: Option<Checkpoint>,
+) -> Result<(RunOutput, CheckpointStats), RunError> {
+    let start = Instant::now();
+    let mut learner = new_learner(ctx, spec, transfer, recorder.as_deref())?;
+    let identity = RunIdentity::of(ctx, spec, transfer, &learner);
+    let sample = ctx.testbench.sample(spec.execution_sample);
+    let mut stats = CheckpointStats::default();
+    let (progress, first) = match resume {
+        Some(c) => {
+            c.identity.check(&identity)?;
+            let done = c.done;
+            learner.restore(c.learner).map_err(CheckpointError::Unfit)?;
+            if let Some(r) = recorder.as_deref_mut() {
+                r.start(&learner);
             }
-            evaluations.push((it, coverage));
-            executions.push((it, execution));
-        };
-    evaluate(&learner, 0, &mut eval_rng, recorder.as_deref_mut());
-    let mut done = 0;
-    for it in 1..=spec.iterations {
+            stats.resumed_from = Some(done);
+            (c.progress, done)
+        }
+        None => {
+            if let Some(r) = recorder.as_deref_mut() {
+                r.start(&learner);
+            }
+            let p = fresh_progress(ctx, spec, &sample, &learner, recorder.as_deref_mut());
+            (p, 0)
+        }
+    };
+    let out = match checkpoints {
+        None => {
+            let never = &mut |_: &Learner, _: &Progress, _: usize| Ok(());
+            run_loop::<RunError>(
+                ctx, spec, &sample, learner, progress, first, start, hook, recorder, never, None,
+            )?
+        }
+        Some(cfg) => {
+            let path = checkpoint::path_in(&cfg.dir);
+            let mut save = |l: &Learner, p: &Progress, done: usize| -> Result<(), RunError> {
+                let t = Instant::now();
+                let bytes = checkpoint::write(&path, &identity, &cfg.args, l, p, done)?;
+                let secs = t.elapsed().as_secs_f64();
+                stats.written += 1;
+                stats.last_bytes = bytes;
+                stats.last_write_seconds = secs;
+                stats.write_seconds += secs;
+                Ok(())
+            };
+            run_loop::<RunError>(
+                ctx,
+                spec,
+                &sample,
+                learner,
+                progress,
+                first,
+                start,
+                hook,
+                recorder,
+                &mut save,
+                Some(cfg.every),
+            )?
+        }
+    };
+    Ok((out, stats))
+}
+
+/// The iterations after `first` (done already): each one's episode, hook, evaluation when due,
+/// and checkpoint (`checkpoint_every`: `None` never; `Some(C)` every C iterations, 0 for none,
+/// and when the hook stops the run). A stopped run's checkpoint is written before its extra
+/// evaluation, so that the resumed run's rows and evaluation generator are an uninterrupted
+/// run's.
+#[allow(clippy::too_many_arguments)]
+fn run_loop<E: From<LearnerError>>(
+    ctx: &RunContext,
+    spec: &RunSpec,
+    sample: &[&crate::testbench::Goal],
+    mut learner: Learner,
+    mut progress: Progress,
+    first: usize,
+    start: Instant,
+    hook: &mut dyn FnMut(&Learner, usize) -> bool,
+    mut recorder: Option<&mut Recorder>,
+    save: &mut dyn FnMut(&Learner, &Progress, usize) -> Result<(), E>,
+    checkpoint_every: Option<usize>,
+) -> Result<RunOutput, E> {
+    let every = spec.evaluate_every.max(1);
+    let mut done = first;
+    for it in first + 1..=spec.iterations {
         if let Some(report) = learner.step()? {
-            choices.push((
+            progress.choices.push((
                 report.iteration,
                 report.space,
                 learner.strategies()[report.strategy].name.clone(),
@@ -191,10 +350,33 @@ pub fn run_hooked(
         }
         done = it;
         let go_on = hook(&learner, it);
-        if it % every == 0 || it == spec.iterations || !go_on {
-            evaluate(&learner, it, &mut eval_rng, recorder.as_deref_mut());
+        let due = it % every == 0 || it == spec.iterations;
+        if due {
+            evaluate(
+                ctx,
+                sample,
+                &learner,
+                it,
+                &mut progress,
+                recorder.as_deref_mut(),
+            );
+        }
+        if let Some(c) = checkpoint_every {
+            if it < spec.iterations && ((c > 0 && it % c == 0) || !go_on) {
+                save(&learner, &progress, it)?;
+            }
         }
         if !go_on {
+            if !due {
+                evaluate(
+                    ctx,
+                    sample,
+                    &learner,
+                    it,
+                    &mut progress,
+                    recorder.as_deref_mut(),
+                );
+            }
             break;
         }
     }
@@ -206,9 +388,9 @@ pub fn run_hooked(
         seed: spec.seed,
         iterations: done,
         setup: ctx.setup.name.clone(),
-        evaluations,
-        executions,
-        choices,
+        evaluations: progress.evaluations,
+        executions: progress.executions,
+        choices: progress.choices,
         hierarchy: hierarchy
             .into_iter()
             .map(|((s, r), c)| (s, r.label(), c))
@@ -313,6 +495,8 @@ pub enum RunError {
     Learner(#[from] LearnerError),
     #[error(transparent)]
     Record(#[from] crate::record::RecordError),
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
     #[error("writing {path}: {source}")]
     Io {
         path: std::path::PathBuf,
@@ -332,23 +516,61 @@ pub fn run_into_folder(
     record: Option<&crate::record::RecordConfig>,
     hook: &mut dyn FnMut(&Learner, usize) -> bool,
 ) -> Result<(RunOutput, Value), RunError> {
+    run_into_folder_resumable(dir, ctx, spec, transfer, record, hook, None, None)
+}
+
+/// The record file of a run: `run.mcap`, or for a run resumed from a checkpoint of `done`
+/// iterations a new part, `run.from-DONE.mcap` (the killed run's record stays as it was).
+pub fn record_file(resumed_from: Option<usize>) -> String {
+    match resumed_from {
+        None => "run.mcap".into(),
+        Some(done) => format!("run.from-{done}.mcap"),
+    }
+}
+
+/// [`run_into_folder`] with checkpoints, or going on from one. A run that completes its
+/// iterations removes its checkpoint (its outputs are final); a stopped one keeps it.
+/// summary.json then has a `checkpoints` section.
+#[allow(clippy::too_many_arguments)]
+pub fn run_into_folder_resumable(
+    dir: &Path,
+    ctx: &RunContext,
+    spec: &RunSpec,
+    transfer: Option<&[TransferRecord]>,
+    record: Option<&crate::record::RecordConfig>,
+    hook: &mut dyn FnMut(&Learner, usize) -> bool,
+    checkpoints: Option<&CheckpointConfig>,
+    resume: Option<Checkpoint>,
+) -> Result<(RunOutput, Value), RunError> {
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| RunError::Io { path, source }
     };
     std::fs::create_dir_all(dir).map_err(io(dir))?;
-    let (out, record) = match record {
+    let resumed_from = resume.as_ref().map(|c| c.done);
+    let ((out, stats), record) = match record {
         Some(config) if config.enabled => {
             let mut recorder = Recorder::create(
-                &dir.join("run.mcap"),
+                &dir.join(record_file(resumed_from)),
                 ctx.setup.world(),
                 &record_meta(ctx, spec),
                 config,
             )?;
-            let out = run_hooked(ctx, spec, transfer, hook, Some(&mut recorder))?;
-            (out, Some(recorder.finish()?))
+            let r = run_resumable(
+                ctx,
+                spec,
+                transfer,
+                hook,
+                Some(&mut recorder),
+                checkpoints,
+                resume,
+            )?;
+            (r, Some(recorder.finish()?))
         }
-        _ => (run_hooked(ctx, spec, transfer, hook, None)?, None),
+        _ => (
+            run_resumable(ctx, spec, transfer, hook, None, checkpoints, resume)?,
+            None,
+        ),
     };
     write_outputs(dir, std::slice::from_ref(&out)).map_err(io(dir))?;
     let mut s = summary(&out);
@@ -360,6 +582,32 @@ pub fn run_into_folder(
             "writer_cpu_seconds": r.writer_cpu_seconds,
             "learner_seconds": r.learner_seconds,
         });
+    }
+    if let Some(cfg) = checkpoints {
+        let file = checkpoint::path_in(&cfg.dir);
+        let complete = out.iterations == spec.iterations;
+        if complete {
+            match std::fs::remove_file(&file) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(RunError::Io {
+                        path: file,
+                        source: e,
+                    })
+                }
+                _ => {}
+            }
+        }
+        s["checkpoints"] = json!({
+            "file": if complete { Value::Null } else { json!(file) },
+            "every": cfg.every,
+            "written": stats.written,
+            "last_bytes": stats.last_bytes,
+            "last_write_seconds": stats.last_write_seconds,
+            "write_seconds": stats.write_seconds,
+            "resumed_from": stats.resumed_from,
+        });
+    } else if let Some(done) = resumed_from {
+        s["checkpoints"] = json!({ "resumed_from": done });
     }
     write_summary(dir, &s)?;
     Ok((out, s))

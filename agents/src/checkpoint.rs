@@ -1,0 +1,578 @@
+//! Checkpoints: a run's whole state in one file, so that a run stopped (or killed) goes on from
+//! where it was and ends with the files an uninterrupted run of the same seed writes, byte for
+//! byte.
+//!
+//! A checkpoint holds the learner's iteration, random generator, counters, memory (every action,
+//! record and procedure, and the points of every index: the kd-trees are rebuilt at load by
+//! inserting the points again in the same order, which gives the same trees) and interest map
+//! (regions, points and running sums as they are), and the run's evaluation and execution rows,
+//! its choices and the evaluation's own generator. What the run is given again at resume (the
+//! setup, its world and teachers, the algorithm, the testbench, a transferred dataset) is not
+//! stored: [`RunIdentity`] fingerprints it, and a checkpoint of another run is refused.
+//!
+//! The file (`checkpoint.bin` in the run's folder): the 8 bytes `SGIMCKPT`, the format version
+//! (u32, little endian), the payload's length (u64 LE), its FNV-1a 64 checksum (u64 LE), then the
+//! payload, bincode 2 (standard configuration) of serde. A truncated or corrupt file is an error
+//! that says so, and what a file holds is checked before it is used (indexes within their lists,
+//! dimensions, finite values, well-formed region trees): a bad file never panics.
+//!
+//! Writing is atomic: the payload goes to `checkpoint.bin.tmp` in the same folder, which is
+//! fsynced, renamed over `checkpoint.bin`, and the folder fsynced, so that a kill at any moment
+//! leaves the previous checkpoint or the new one.
+
+use crate::evaluation::Errors;
+use crate::learner::{Learner, LearnerState, LearnerStateRef, TransferRecord};
+use crate::run::{Progress, RunContext, RunSpec};
+use common::Space;
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+/// Bumped whenever the payload's layout changes.
+pub const FORMAT_VERSION: u32 = 1;
+/// The checkpoint's name in a run's folder.
+pub const FILE_NAME: &str = "checkpoint.bin";
+const MAGIC: [u8; 8] = *b"SGIMCKPT";
+const HEADER: usize = 8 + 4 + 8 + 8;
+
+#[derive(Debug, Error)]
+pub enum CheckpointError {
+    #[error("{path}: cannot read the checkpoint: {source}")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: cannot write the checkpoint: {source}")]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: not an sgim checkpoint (it does not start with SGIMCKPT)")]
+    NotACheckpoint { path: PathBuf },
+    #[error("{path}: checkpoint format version {found}; this sgim reads version {expected}")]
+    Version {
+        path: PathBuf,
+        found: u32,
+        expected: u32,
+    },
+    #[error("{path}: truncated checkpoint ({found} bytes, {expected} expected)")]
+    Truncated {
+        path: PathBuf,
+        found: u64,
+        expected: u64,
+    },
+    #[error("{path}: corrupt checkpoint: {reason}")]
+    Corrupt { path: PathBuf, reason: String },
+    #[error("the checkpoint is of another run: its {field} is {found}, this run's is {expected}")]
+    OtherRun {
+        field: &'static str,
+        found: String,
+        expected: String,
+    },
+    #[error("the checkpoint does not fit this run's learner: {0}")]
+    Unfit(String),
+    #[error("encoding the checkpoint: {0}")]
+    Encode(String),
+}
+
+/// A ChaCha generator's whole state: seed, stream and position in the key stream.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RngState {
+    seed: [u8; 32],
+    stream: u64,
+    word_pos: (u64, u64),
+}
+
+impl RngState {
+    pub fn of(rng: &common::Rng) -> RngState {
+        let pos = rng.get_word_pos();
+        RngState {
+            seed: rng.get_seed(),
+            stream: rng.get_stream(),
+            word_pos: ((pos >> 64) as u64, pos as u64),
+        }
+    }
+
+    /// The generator again, at the same position: it draws what the saved one would have.
+    pub fn to_rng(&self) -> common::Rng {
+        let mut r = common::Rng::from_seed(self.seed);
+        r.set_stream(self.stream);
+        r.set_word_pos(((self.word_pos.0 as u128) << 64) | self.word_pos.1 as u128);
+        r
+    }
+}
+
+/// FNV-1a, 64 bits: the payload's checksum and the fingerprints (stable across processes and
+/// versions, unlike std's hasher).
+#[derive(Clone, Copy)]
+struct Fnv(u64);
+
+impl Fnv {
+    fn new() -> Fnv {
+        Fnv(0xcbf2_9ce4_8422_2325)
+    }
+
+    fn bytes(mut self, b: &[u8]) -> Fnv {
+        for &x in b {
+            self.0 ^= x as u64;
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+        self
+    }
+
+    fn u64(self, v: u64) -> Fnv {
+        self.bytes(&v.to_le_bytes())
+    }
+
+    fn f64s(self, v: &[f64]) -> Fnv {
+        v.iter()
+            .fold(self.u64(v.len() as u64), |h, x| h.u64(x.to_bits()))
+    }
+}
+
+/// What makes a run the run it is, besides its seed: a checkpoint is only resumed by the run
+/// it was written by.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunIdentity {
+    pub setup: String,
+    /// Fingerprint of the setup file's parsed contents.
+    pub setup_hash: u64,
+    pub algorithm: String,
+    /// Fingerprint of the algorithm's whole configuration (parameters, teachers, costs).
+    pub algorithm_hash: u64,
+    pub run: usize,
+    pub seed: u64,
+    pub iterations: usize,
+    pub evaluate_every: usize,
+    pub execution_sample: usize,
+    pub transferred: usize,
+    /// Fingerprint of the transferred dataset (0 without one).
+    pub transfer_hash: u64,
+    /// The learner's strategies, in order (a fleet agent's include its extra teachers).
+    pub strategies: Vec<String>,
+}
+
+fn json_hash<T: Serialize>(v: &T) -> u64 {
+    Fnv::new()
+        .bytes(&serde_json::to_vec(v).unwrap_or_default())
+        .0
+}
+
+impl RunIdentity {
+    /// This run's identity; `learner` is its fresh learner.
+    pub fn of(
+        ctx: &RunContext,
+        spec: &RunSpec,
+        transfer: Option<&[TransferRecord]>,
+        learner: &Learner,
+    ) -> RunIdentity {
+        let transfer_hash = transfer.map_or(0, |records| {
+            let h = records.iter().fold(Fnv::new(), |h: Fnv, r| {
+                let mut h = h.u64(r.len as u64);
+                for (s, g) in r.procedure.spaces.iter().zip(&r.procedure.subgoals) {
+                    h = h.u64(s.index() as u64).f64s(g);
+                }
+                for (s, o) in r.outcomes.iter() {
+                    h = h.u64(s.index() as u64).f64s(o.as_slice());
+                }
+                h
+            });
+            h.0
+        });
+        RunIdentity {
+            setup: ctx.setup.name.clone(),
+            setup_hash: json_hash(&ctx.setup.config),
+            algorithm: spec.algorithm.name.clone(),
+            algorithm_hash: json_hash(&spec.algorithm),
+            run: spec.run,
+            seed: spec.seed,
+            iterations: spec.iterations,
+            evaluate_every: spec.evaluate_every,
+            execution_sample: spec.execution_sample,
+            transferred: transfer.map_or(0, |t| t.len()),
+            transfer_hash,
+            strategies: learner
+                .strategies()
+                .iter()
+                .map(|s| s.name.clone())
+                .collect(),
+        }
+    }
+
+    /// Refuses, naming the first field that differs, unless `this_run` is the run that wrote
+    /// the checkpoint of identity `self`.
+    pub fn check(&self, this_run: &RunIdentity) -> Result<(), CheckpointError> {
+        let differs = |field: &'static str, found: String, expected: String| {
+            Err(CheckpointError::OtherRun {
+                field,
+                found,
+                expected,
+            })
+        };
+        let (a, b) = (self, this_run);
+        if a.setup != b.setup {
+            return differs("setup", a.setup.clone(), b.setup.clone());
+        }
+        if a.setup_hash != b.setup_hash {
+            return differs(
+                "setup file's contents",
+                format!("{:016x}", a.setup_hash),
+                format!("{:016x} (the setup file changed)", b.setup_hash),
+            );
+        }
+        if a.algorithm != b.algorithm {
+            return differs("algorithm", a.algorithm.clone(), b.algorithm.clone());
+        }
+        if a.algorithm_hash != b.algorithm_hash {
+            return differs(
+                "algorithm's configuration",
+                format!("{:016x}", a.algorithm_hash),
+                format!(
+                    "{:016x} (its parameters or costs changed)",
+                    b.algorithm_hash
+                ),
+            );
+        }
+        let nums = [
+            ("seed", a.seed, b.seed),
+            ("run", a.run as u64, b.run as u64),
+            ("iterations", a.iterations as u64, b.iterations as u64),
+            (
+                "evaluate_every",
+                a.evaluate_every as u64,
+                b.evaluate_every as u64,
+            ),
+            (
+                "execution_sample",
+                a.execution_sample as u64,
+                b.execution_sample as u64,
+            ),
+            (
+                "number of transferred procedures",
+                a.transferred as u64,
+                b.transferred as u64,
+            ),
+        ];
+        for (field, x, y) in nums {
+            if x != y {
+                return differs(field, x.to_string(), y.to_string());
+            }
+        }
+        if a.transfer_hash != b.transfer_hash {
+            return differs(
+                "transferred dataset",
+                format!("{:016x}", a.transfer_hash),
+                format!("{:016x} (another dataset)", b.transfer_hash),
+            );
+        }
+        if a.strategies != b.strategies {
+            return differs("strategies", a.strategies.join(","), b.strategies.join(","));
+        }
+        Ok(())
+    }
+}
+
+#[derive(Serialize)]
+struct ErrorsRef<'a> {
+    all: f64,
+    per_space: &'a [(Space, f64)],
+}
+
+#[derive(Deserialize)]
+struct ErrorsRepr {
+    all: f64,
+    per_space: Vec<(Space, f64)>,
+}
+
+fn errors_ref(rows: &[(usize, Errors)]) -> Vec<(usize, ErrorsRef<'_>)> {
+    rows.iter()
+        .map(|(it, e)| {
+            (
+                *it,
+                ErrorsRef {
+                    all: e.all,
+                    per_space: &e.per_space,
+                },
+            )
+        })
+        .collect()
+}
+
+fn errors_owned(rows: Vec<(usize, ErrorsRepr)>) -> Vec<(usize, Errors)> {
+    rows.into_iter()
+        .map(|(it, e)| {
+            (
+                it,
+                Errors {
+                    all: e.all,
+                    per_space: e.per_space,
+                },
+            )
+        })
+        .collect()
+}
+
+/// The payload as written (borrowing the run's state)...
+#[derive(Serialize)]
+struct PayloadRef<'a> {
+    identity: &'a RunIdentity,
+    args: &'a [(String, String)],
+    done: usize,
+    learner: LearnerStateRef<'a>,
+    evaluations: Vec<(usize, ErrorsRef<'a>)>,
+    executions: Vec<(usize, ErrorsRef<'a>)>,
+    choices: &'a [(usize, Space, String)],
+    eval_rng: RngState,
+}
+
+/// ...and as read: the same fields in the same order.
+#[derive(Deserialize)]
+struct Payload {
+    identity: RunIdentity,
+    args: Vec<(String, String)>,
+    done: usize,
+    learner: LearnerState,
+    evaluations: Vec<(usize, ErrorsRepr)>,
+    executions: Vec<(usize, ErrorsRepr)>,
+    choices: Vec<(usize, Space, String)>,
+    eval_rng: RngState,
+}
+
+/// A checkpoint read from its file.
+pub struct Checkpoint {
+    /// The run that wrote it.
+    pub identity: RunIdentity,
+    /// What the caller stored with it (`sgim run` keeps its flags here), in its order.
+    pub args: Vec<(String, String)>,
+    /// Iterations done.
+    pub done: usize,
+    /// The file's size.
+    pub bytes: u64,
+    pub(crate) learner: LearnerState,
+    pub(crate) progress: Progress,
+}
+
+impl std::fmt::Debug for Checkpoint {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Checkpoint")
+            .field("identity", &self.identity)
+            .field("args", &self.args)
+            .field("done", &self.done)
+            .field("bytes", &self.bytes)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Checkpoint {
+    /// The value of a stored argument.
+    pub fn arg(&self, name: &str) -> Option<&str> {
+        self.args
+            .iter()
+            .find(|(k, _)| k == name)
+            .map(|(_, v)| v.as_str())
+    }
+}
+
+/// The checkpoint file of a run's folder.
+pub fn path_in(dir: &Path) -> PathBuf {
+    dir.join(FILE_NAME)
+}
+
+fn bincode_config() -> impl bincode::config::Config {
+    bincode::config::standard()
+}
+
+/// Writes a checkpoint atomically to `path` (see the module's doc); returns its size in bytes.
+pub(crate) fn write(
+    path: &Path,
+    identity: &RunIdentity,
+    args: &[(String, String)],
+    learner: &Learner,
+    progress: &Progress,
+    done: usize,
+) -> Result<u64, CheckpointError> {
+    let payload = PayloadRef {
+        identity,
+        args,
+        done,
+        learner: learner.state(),
+        evaluations: errors_ref(&progress.evaluations),
+        executions: errors_ref(&progress.executions),
+        choices: &progress.choices,
+        eval_rng: RngState::of(&progress.eval_rng),
+    };
+    let body = bincode::serde::encode_to_vec(&payload, bincode_config())
+        .map_err(|e| CheckpointError::Encode(e.to_string()))?;
+    let mut header = Vec::with_capacity(HEADER);
+    header.extend_from_slice(&MAGIC);
+    header.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    header.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    header.extend_from_slice(&Fnv::new().bytes(&body).0.to_le_bytes());
+
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    let err = |source| CheckpointError::Write {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut f = std::fs::File::create(&tmp).map_err(err)?;
+    f.write_all(&header).map_err(err)?;
+    f.write_all(&body).map_err(err)?;
+    f.sync_all().map_err(err)?;
+    drop(f);
+    std::fs::rename(&tmp, path).map_err(err)?;
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    std::fs::File::open(dir)
+        .and_then(|d| d.sync_all())
+        .map_err(err)?;
+    Ok((HEADER + body.len()) as u64)
+}
+
+/// Reads and checks a checkpoint file.
+pub fn read(path: &Path) -> Result<Checkpoint, CheckpointError> {
+    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    decode(path, &bytes)
+}
+
+/// A checkpoint from its bytes (`path` names it in errors).
+pub fn decode(path: &Path, bytes: &[u8]) -> Result<Checkpoint, CheckpointError> {
+    let path_buf = || path.to_path_buf();
+    let corrupt = |reason: String| CheckpointError::Corrupt {
+        path: path_buf(),
+        reason,
+    };
+    if bytes.len() < MAGIC.len() || bytes[..MAGIC.len()] != MAGIC {
+        return Err(CheckpointError::NotACheckpoint { path: path_buf() });
+    }
+    if bytes.len() < HEADER {
+        return Err(CheckpointError::Truncated {
+            path: path_buf(),
+            found: bytes.len() as u64,
+            expected: HEADER as u64,
+        });
+    }
+    let word = |at: usize| -> u64 {
+        let mut b = [0u8; 8];
+        b.copy_from_slice(&bytes[at..at + 8]);
+        u64::from_le_bytes(b)
+    };
+    let version = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
+    if version != FORMAT_VERSION {
+        return Err(CheckpointError::Version {
+            path: path_buf(),
+            found: version,
+            expected: FORMAT_VERSION,
+        });
+    }
+    let (len, sum) = (word(12), word(20));
+    let body = &bytes[HEADER..];
+    if (body.len() as u64) < len {
+        return Err(CheckpointError::Truncated {
+            path: path_buf(),
+            found: bytes.len() as u64,
+            expected: HEADER as u64 + len,
+        });
+    }
+    if body.len() as u64 > len {
+        return Err(corrupt(format!(
+            "{} bytes after the payload's end",
+            body.len() as u64 - len
+        )));
+    }
+    if Fnv::new().bytes(body).0 != sum {
+        return Err(corrupt("its checksum does not match its contents".into()));
+    }
+    let (p, used): (Payload, usize) = bincode::serde::decode_from_slice(body, bincode_config())
+        .map_err(|e| corrupt(format!("cannot decode it: {e}")))?;
+    if used != body.len() {
+        return Err(corrupt(format!(
+            "{} bytes left undecoded",
+            body.len() - used
+        )));
+    }
+    if p.done != p.learner.iteration() || p.done > p.identity.iterations {
+        return Err(corrupt(format!(
+            "it says {} iterations are done, its learner {} (of {})",
+            p.done,
+            p.learner.iteration(),
+            p.identity.iterations
+        )));
+    }
+    if p.evaluations.is_empty() || p.evaluations.len() != p.executions.len() {
+        return Err(corrupt("its evaluation rows are incomplete".into()));
+    }
+    if p.choices.iter().any(|c| c.0 >= p.done) {
+        return Err(corrupt("a choice is later than its iterations done".into()));
+    }
+    Ok(Checkpoint {
+        identity: p.identity,
+        args: p.args,
+        done: p.done,
+        bytes: bytes.len() as u64,
+        learner: p.learner,
+        progress: Progress {
+            evaluations: errors_owned(p.evaluations),
+            executions: errors_owned(p.executions),
+            choices: p.choices,
+            eval_rng: p.eval_rng.to_rng(),
+        },
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng;
+
+    #[test]
+    fn a_restored_generator_draws_what_the_saved_one_would() {
+        let mut a = common::seeded_rng(3);
+        for _ in 0..77 {
+            let _: f64 = a.random();
+        }
+        let _: u32 = a.random(); // an odd position within a block
+        let mut b = RngState::of(&a).to_rng();
+        for _ in 0..1000 {
+            assert_eq!(a.random::<u64>(), b.random::<u64>());
+        }
+    }
+
+    #[test]
+    fn bad_headers_are_refused_with_what_is_wrong() {
+        let p = Path::new("x/checkpoint.bin");
+        let e = |b: &[u8]| decode(p, b).unwrap_err().to_string();
+        assert!(e(b"").contains("not an sgim checkpoint"));
+        assert!(e(b"PK\x03\x04whatever").contains("not an sgim checkpoint"));
+        assert!(e(b"SGIMCKPT\x01\x00").contains("truncated"));
+        let mut h = MAGIC.to_vec();
+        h.extend_from_slice(&7u32.to_le_bytes());
+        h.extend_from_slice(&[0; 16]);
+        assert!(e(&h).contains("format version 7"));
+        let mut h = MAGIC.to_vec();
+        h.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        h.extend_from_slice(&100u64.to_le_bytes());
+        h.extend_from_slice(&0u64.to_le_bytes());
+        h.extend_from_slice(&[1, 2, 3]);
+        assert!(e(&h).contains("truncated checkpoint (31 bytes, 128 expected)"));
+        let mut h = MAGIC.to_vec();
+        h.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        h.extend_from_slice(&3u64.to_le_bytes());
+        h.extend_from_slice(&Fnv::new().bytes(&[1, 2, 3]).0.to_le_bytes());
+        h.extend_from_slice(&[1, 2, 3]);
+        assert!(e(&h).contains("cannot decode it"), "{}", e(&h));
+        let n = h.len();
+        h[n - 1] = 4;
+        assert!(e(&h).contains("checksum"));
+    }
+}

@@ -1,0 +1,257 @@
+//! Checkpoints: a run stopped (or checkpointed) half way and resumed ends with the outputs of an
+//! uninterrupted run of the same seed, byte for byte; a checkpoint of another run, or a corrupt
+//! one, is refused with an error that says why.
+
+use agents::algorithm::AlgorithmConfig;
+use agents::checkpoint::{self, CheckpointError};
+use agents::learner::TransferRecord;
+use agents::run::{self, CheckpointConfig, RunContext, RunOutput, RunSpec};
+use agents::testbench::Testbench;
+use common::Setup;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, OnceLock};
+
+fn context() -> &'static RunContext {
+    static CTX: OnceLock<RunContext> = OnceLock::new();
+    CTX.get_or_init(|| {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/setups/simulation.toml");
+        let setup = Setup::load(&path).unwrap();
+        let teachers = teachers::build_teachers(&setup).unwrap();
+        let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
+        RunContext {
+            driver: None,
+            setup,
+            teachers,
+            testbench,
+        }
+    })
+}
+
+fn spec(algorithm: &str, iterations: usize, seed: u64) -> RunSpec {
+    RunSpec {
+        algorithm: AlgorithmConfig::resolve(algorithm).unwrap(),
+        run: 0,
+        iterations,
+        seed,
+        evaluate_every: 100,
+        execution_sample: 10,
+    }
+}
+
+/// A scratch folder removed when dropped.
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new(name: &str) -> Scratch {
+        let d = std::env::temp_dir().join(format!("sgim-ckpt-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        Scratch(d)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn transfer() -> &'static [TransferRecord] {
+    static T: OnceLock<Vec<TransferRecord>> = OnceLock::new();
+    T.get_or_init(|| {
+        let out = run::run(context(), &spec("SGIM-PB", 300, 21), None, &mut |_| {}).unwrap();
+        assert!(!out.procedures.is_empty());
+        out.procedures
+    })
+}
+
+/// Everything a run writes but its wall time.
+fn same(a: &RunOutput, b: &RunOutput, what: &str) {
+    assert_eq!(
+        run::csv_files(std::slice::from_ref(a)),
+        run::csv_files(std::slice::from_ref(b)),
+        "{what}: CSV files"
+    );
+    assert!(a.procedures == b.procedures, "{what}: procedure records");
+    assert_eq!(a.iterations, b.iterations, "{what}");
+    assert_eq!(a.teacher_requests, b.teacher_requests, "{what}");
+    assert_eq!(a.teacher_failures, b.teacher_failures, "{what}");
+    assert_eq!(a.transferred_procedures, b.transferred_procedures, "{what}");
+}
+
+fn config(dir: &Path, every: usize) -> CheckpointConfig {
+    CheckpointConfig {
+        dir: dir.to_path_buf(),
+        every,
+        args: vec![("note".into(), "kept".into())],
+    }
+}
+
+/// Stopped by its hook at `stop` (as by SIGTERM), then resumed; and checkpointed every `n / 2`
+/// without stopping, then resumed from that checkpoint: both end as the uninterrupted run.
+fn resumes_identically(algorithm: &str, n: usize, stop: usize, seed: u64) {
+    let ctx = context();
+    let s = spec(algorithm, n, seed);
+    let tr = if algorithm == "SGIM-TL" {
+        Some(transfer())
+    } else {
+        None
+    };
+    let whole = run::run(ctx, &s, tr, &mut |_| {}).unwrap();
+    assert_eq!(whole.iterations, n);
+
+    let dir = Scratch::new(&format!("{algorithm}-stop"));
+    let (part, stats) = run::run_resumable(
+        ctx,
+        &s,
+        tr,
+        &mut |_, it| it < stop,
+        None,
+        Some(&config(&dir.0, 0)),
+        None,
+    )
+    .unwrap();
+    assert_eq!(part.iterations, stop);
+    assert_eq!(stats.written, 1, "one checkpoint, when stopped");
+    let c = checkpoint::read(&checkpoint::path_in(&dir.0)).unwrap();
+    assert_eq!(c.done, stop);
+    assert_eq!(c.arg("note"), Some("kept"));
+    let (resumed, stats) =
+        run::run_resumable(ctx, &s, tr, &mut |_, _| true, None, None, Some(c)).unwrap();
+    assert_eq!(stats.resumed_from, Some(stop));
+    same(&whole, &resumed, &format!("{algorithm} stopped at {stop}"));
+
+    let dir = Scratch::new(&format!("{algorithm}-every"));
+    let (checkpointed, stats) = run::run_resumable(
+        ctx,
+        &s,
+        tr,
+        &mut |_, _| true,
+        None,
+        Some(&config(&dir.0, n / 2)),
+        None,
+    )
+    .unwrap();
+    assert_eq!(stats.written, 1, "at n / 2, never after the last iteration");
+    same(&whole, &checkpointed, &format!("{algorithm} checkpointed"));
+    let c = checkpoint::read(&checkpoint::path_in(&dir.0)).unwrap();
+    assert_eq!(c.done, n / 2);
+    let (resumed, _) =
+        run::run_resumable(ctx, &s, tr, &mut |_, _| true, None, None, Some(c)).unwrap();
+    same(
+        &whole,
+        &resumed,
+        &format!("{algorithm} resumed at {}", n / 2),
+    );
+}
+
+#[test]
+fn sgim_pb_resumes_bit_for_bit() {
+    resumes_identically("SGIM-PB", 600, 250, 3);
+}
+
+#[test]
+fn sgim_acts_resumes_bit_for_bit() {
+    resumes_identically("SGIM-ACTS", 600, 300, 4);
+}
+
+#[test]
+fn im_pb_resumes_bit_for_bit() {
+    resumes_identically("IM-PB", 600, 317, 5);
+}
+
+#[test]
+fn sgim_tl_with_a_transfer_resumes_bit_for_bit() {
+    resumes_identically("SGIM-TL", 600, 199, 6);
+}
+
+#[test]
+fn the_teachers_baseline_resumes_bit_for_bit() {
+    resumes_identically("Teachers", 200, 150, 7);
+}
+
+/// A checkpoint of SGIM-PB, seed 1, 400 iterations, stopped at 200.
+fn a_checkpoint(dir: &Path) -> PathBuf {
+    let s = spec("SGIM-PB", 400, 1);
+    run::run_resumable(
+        context(),
+        &s,
+        None,
+        &mut |_, it| it < 200,
+        None,
+        Some(&config(dir, 0)),
+        None,
+    )
+    .unwrap();
+    checkpoint::path_in(dir)
+}
+
+fn resume_err(s: &RunSpec, tr: Option<&[TransferRecord]>, file: &Path) -> String {
+    let c = checkpoint::read(file).unwrap();
+    match run::run_resumable(context(), s, tr, &mut |_, _| true, None, None, Some(c)) {
+        Ok(_) => panic!("resumed another run's checkpoint"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn a_checkpoint_of_another_run_is_refused() {
+    let dir = Scratch::new("other");
+    let file = a_checkpoint(&dir.0);
+    let e = resume_err(&spec("SGIM-PB", 400, 2), None, &file);
+    assert!(
+        e.contains("another run: its seed is 1, this run's is 2"),
+        "{e}"
+    );
+    let e = resume_err(&spec("SGIM-ACTS", 400, 1), None, &file);
+    assert!(e.contains("its algorithm is SGIM-PB"), "{e}");
+    let e = resume_err(&spec("SGIM-PB", 500, 1), None, &file);
+    assert!(e.contains("its iterations is 400"), "{e}");
+    let mut other = spec("SGIM-PB", 400, 1);
+    other.algorithm.params.k = 6;
+    let e = resume_err(&other, None, &file);
+    assert!(e.contains("algorithm's configuration"), "{e}");
+    let e = resume_err(&spec("SGIM-TL", 400, 1), Some(transfer()), &file);
+    assert!(e.contains("algorithm"), "{e}");
+}
+
+#[test]
+fn a_corrupt_or_truncated_checkpoint_is_refused_cleanly() {
+    let dir = Scratch::new("corrupt");
+    let file = a_checkpoint(&dir.0);
+    let bytes = std::fs::read(&file).unwrap();
+    let bad = dir.0.join("bad.bin");
+    let err = |b: &[u8]| {
+        std::fs::write(&bad, b).unwrap();
+        checkpoint::read(&bad).unwrap_err()
+    };
+    assert!(matches!(
+        err(&bytes[..bytes.len() / 2]),
+        CheckpointError::Truncated { .. }
+    ));
+    assert!(matches!(
+        err(&bytes[..20]),
+        CheckpointError::Truncated { .. }
+    ));
+    for at in [40, bytes.len() / 3, bytes.len() - 1] {
+        let mut b = bytes.clone();
+        b[at] ^= 0x10;
+        let e = err(&b);
+        assert!(
+            e.to_string().contains("corrupt checkpoint: its checksum"),
+            "{e}"
+        );
+    }
+    let mut b = bytes.clone();
+    b.push(0);
+    assert!(err(&b).to_string().contains("after the payload's end"));
+    assert!(err(b"not a checkpoint at all")
+        .to_string()
+        .contains("not an sgim checkpoint"));
+    let e = checkpoint::read(&dir.0.join("none.bin")).unwrap_err();
+    assert!(e.to_string().contains("cannot read the checkpoint"), "{e}");
+    // Every truncation of the header and of the body is an error, never a panic.
+    for len in (0..bytes.len()).step_by(bytes.len() / 97 + 1) {
+        assert!(checkpoint::decode(&bad, &bytes[..len]).is_err());
+    }
+}
