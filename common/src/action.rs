@@ -18,6 +18,26 @@ pub struct ActionFile {
     pub primitives: Vec<Vec<f64>>,
 }
 
+impl ActionFile {
+    /// Reads an action file of at most [`crate::config::MAX_ACTION_FILE_BYTES`] into an action of
+    /// primitives of `dim` parameters, checked like [`Action::from_primitives`] (JSON has no NaN;
+    /// a number too big for an f64 is refused by the parser).
+    pub fn load(path: &std::path::Path, dim: usize) -> Result<Action, crate::ConfigError> {
+        use crate::ConfigError;
+        let bytes = crate::config::read_limited(path, crate::config::MAX_ACTION_FILE_BYTES)
+            .map_err(|source| ConfigError::Read {
+                file: path.to_path_buf(),
+                source,
+            })?;
+        let file: ActionFile = serde_json::from_slice(&bytes).map_err(|e| ConfigError::Parse {
+            file: path.to_path_buf(),
+            message: format!("not an action file: {e}"),
+        })?;
+        Action::from_primitives(dim, &file.primitives)
+            .map_err(|e| ConfigError::invalid(path, "primitives", e.to_string()))
+    }
+}
+
 impl Action {
     /// An action from flat parameters, checked: whole primitives, finite, within [-1, 1].
     pub fn new(dim: usize, params: Vec<f64>) -> Result<Self, WorldError> {

@@ -16,12 +16,14 @@ pub struct RobotModel {
 }
 
 impl RobotModel {
-    /// Loads a URDF file.
+    /// Loads a URDF file of at most [`crate::config::MAX_URDF_BYTES`].
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            file: path.to_path_buf(),
-            source,
-        })?;
+        let text = crate::config::read_text_limited(path, crate::config::MAX_URDF_BYTES).map_err(
+            |source| ConfigError::Read {
+                file: path.to_path_buf(),
+                source,
+            },
+        )?;
         Self::parse(path, &text)
     }
 
