@@ -138,10 +138,13 @@ pub fn read(
     setup_name: &str,
     world: &World,
 ) -> Result<Vec<TransferRecord>, TransferError> {
-    let bytes = std::fs::read(path).map_err(|e| TransferError::Io {
-        file: path.to_path_buf(),
-        message: format!("cannot read: {e}"),
-    })?;
+    let bytes =
+        common::config::read_limited(path, common::config::MAX_DATASET_BYTES).map_err(|e| {
+            TransferError::Io {
+                file: path.to_path_buf(),
+                message: format!("cannot read: {e}"),
+            }
+        })?;
     // A first pass over the records, chunks unopened: only uncompressed chunks are read.
     for rec in mcap::read::LinearReader::new(&bytes).map_err(|e| mcap_err(path, e))? {
         if let mcap::records::Record::Chunk { header, .. } = rec.map_err(|e| mcap_err(path, e))? {
