@@ -119,7 +119,8 @@ impl FleetFile {
             file: path.to_path_buf(),
             message,
         };
-        let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read: {e}")))?;
+        let text = common::config::read_text_limited(path, common::config::MAX_CONFIG_BYTES)
+            .map_err(|e| bad(format!("cannot read: {e}")))?;
         let mut f: FleetFile = toml::from_str(&text).map_err(|e| bad(e.to_string()))?;
         let base = path.parent().unwrap_or(Path::new("."));
         let rebase = |p: &mut PathBuf| {

@@ -20,7 +20,8 @@ fn json_list(v: &[String]) -> String {
     serde_json::to_string(v).expect("a list of strings serialises")
 }
 
-/// The zenoh configuration of `file` with `endpoints` applied.
+/// The zenoh configuration of json5 `file` (at most [`common::config::MAX_CONFIG_BYTES`]) with
+/// `endpoints` applied.
 pub fn config(file: &Path, endpoints: &Endpoints) -> Result<Config, FleetError> {
     let bad = |message: String| FleetError::Config {
         file: file.to_path_buf(),
@@ -29,7 +30,9 @@ pub fn config(file: &Path, endpoints: &Endpoints) -> Result<Config, FleetError> 
     if !file.is_file() {
         return Err(bad("no such zenoh configuration file".into()));
     }
-    let mut c = Config::from_file(file).map_err(|e| bad(format!("not a zenoh config: {e}")))?;
+    let text = common::config::read_text_limited(file, common::config::MAX_CONFIG_BYTES)
+        .map_err(|e| bad(format!("cannot read: {e}")))?;
+    let mut c = Config::from_json5(&text).map_err(|e| bad(format!("not a zenoh config: {e}")))?;
     let mut set = |key: &str, value: String| {
         c.insert_json5(key, &value)
             .map_err(|e| bad(format!("{key} = {value}: {e}")))
