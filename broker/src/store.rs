@@ -254,7 +254,29 @@ impl Store {
 
 /// A dataset file's learner, setup and records, up to a tear if the file was not finished.
 pub fn read_dataset(path: &Path) -> Result<(String, String, Vec<ProcedureRecordMsg>), StoreError> {
-    let bytes = std::fs::read(path).map_err(|e| file_err(path, format!("cannot read: {e}")))?;
+    let bytes = common::config::read_limited(path, common::config::MAX_DATASET_BYTES)
+        .map_err(|e| file_err(path, format!("cannot read: {e}")))?;
+    // Chunks unopened first: the store writes uncompressed ones, and mcap 0.26 may abort on a
+    // corrupt compressed chunk. A tear ends the pass (the records before it are kept below).
+    if let Ok(reader) = mcap::read::LinearReader::new(&bytes) {
+        for rec in reader {
+            match rec {
+                Ok(mcap::records::Record::Chunk { header, .. })
+                    if !header.compression.is_empty() =>
+                {
+                    return Err(file_err(
+                        path,
+                        format!(
+                            "a chunk is compressed ({}): datasets are uncompressed",
+                            header.compression
+                        ),
+                    ))
+                }
+                Ok(_) => {}
+                Err(_) => break,
+            }
+        }
+    }
     let mut learner = None;
     let mut setup = String::new();
     let mut records = Vec::new();
