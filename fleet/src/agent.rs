@@ -129,6 +129,44 @@ pub fn run_agent(
     spec: &AgentSpec,
     stop: &AtomicBool,
 ) -> Result<Value, AgentError> {
+    run_agent_checkpointed(session, spec, None, stop, &AgentCheckpoints::default())
+}
+
+/// An agent's checkpoints (`sgim agent --checkpoint-every C --resume DIR`).
+#[derive(Debug, Clone, Default)]
+pub struct AgentCheckpoints {
+    /// OUT/checkpoint.bin every `every` iterations and when stopped; 0: never.
+    pub every: usize,
+    /// Goes on from DIR/checkpoint.bin, refused unless this agent's run (setup, algorithm, seed,
+    /// iterations, teachers...) wrote it. Its procedure records are published again from the
+    /// first (the broker skips the sequence numbers it holds).
+    pub resume: Option<PathBuf>,
+}
+
+/// [`run_agent`] with its robot driver given (`None`: the setup's own) and checkpoints, or
+/// resumed from one.
+pub fn run_agent_checkpointed(
+    session: &Session,
+    spec: &AgentSpec,
+    driver: Option<run::DriverFactory>,
+    stop: &AtomicBool,
+    checkpoints: &AgentCheckpoints,
+) -> Result<Value, AgentError> {
+    let resume = match &checkpoints.resume {
+        Some(dir) => Some(
+            agents::checkpoint::read(&agents::checkpoint::path_in(dir))
+                .map_err(run::RunError::from)?,
+        ),
+        None => None,
+    };
+    if let Some(l) = resume.as_ref().and_then(|c| c.arg("learner")) {
+        if l != spec.name {
+            return Err(AgentError::Spec(format!(
+                "the checkpoint is learner {l}'s, not {}'s",
+                spec.name
+            )));
+        }
+    }
     common::wire::keys::check_name(&spec.name).map_err(FleetError::from)?;
     let setup = Setup::load(&spec.setup)?;
     let mut algorithm = AlgorithmConfig::resolve(&spec.algorithm)?;
@@ -225,7 +263,7 @@ pub fn run_agent(
     let fetch_seconds = fetch_start.elapsed().as_secs_f64();
 
     let ctx = RunContext {
-        driver: None,
+        driver,
         setup,
         teachers: remote_teachers,
         testbench,
@@ -254,13 +292,20 @@ pub fn run_agent(
         }
         !stop.load(Ordering::Relaxed)
     };
-    let (out, mut summary) = run::run_into_folder(
+    let checkpoint_config = (checkpoints.every > 0).then(|| run::CheckpointConfig {
+        dir: spec.out.clone(),
+        every: checkpoints.every,
+        args: vec![("learner".into(), spec.name.clone())],
+    });
+    let (out, mut summary) = run::run_into_folder_resumable(
         &spec.out,
         &ctx,
         &run_spec,
         transfer.as_deref(),
         Some(&spec.record),
         &mut hook,
+        checkpoint_config.as_ref(),
+        resume,
     )?;
     // The last records, if the last hook call could not send them.
     publisher.publish(&out.procedures)?;

@@ -59,6 +59,13 @@ pub struct Args {
     no_record: bool,
     #[arg(long, default_value_t = agents::record::DEFAULT_TRACE_EVERY)]
     trace_every: usize,
+    /// Writes OUT/checkpoint.bin every C iterations and when stopped by SIGINT/SIGTERM; 0: never.
+    #[arg(long, default_value_t = 1000)]
+    checkpoint_every: usize,
+    /// Goes on from DIR/checkpoint.bin: give the interrupted agent's flags again (checked
+    /// against the checkpoint).
+    #[arg(long, value_name = "DIR")]
+    resume: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -91,7 +98,12 @@ pub fn run(a: Args) -> Result<()> {
         out: a.out,
     };
     net::ready("agent", serde_json::json!({ "name": spec.name }))?;
-    let mut summary = fleet::agent::run_agent(&session, &spec, &stop)?;
+    let checkpoints = fleet::agent::AgentCheckpoints {
+        every: a.checkpoint_every,
+        resume: a.resume,
+    };
+    let mut summary =
+        fleet::agent::run_agent_checkpointed(&session, &spec, None, &stop, &checkpoints)?;
     summary["peak_rss_mb"] = serde_json::json!(super::progress::peak_rss_mb());
     agents::run::write_summary(&spec.out, &summary)?;
     super::print_json(&summary)
