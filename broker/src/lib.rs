@@ -12,7 +12,7 @@ pub mod registry;
 pub mod store;
 
 use common::wire::{
-    self, keys, DemoRequest, ErrorCode, Message, ProcedureRecords, TeacherList,
+    self, keys, DatasetAck, DemoRequest, ErrorCode, Message, ProcedureRecords, TeacherList,
     LIVE_TRANSFER_TEACHER,
 };
 use fleet::exchange;
@@ -27,6 +27,7 @@ use store::{Appended, Store, StoreError};
 use thiserror::Error;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::Subscriber;
+use zenoh::qos::CongestionControl;
 use zenoh::query::{Query, Queryable, Reply};
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
@@ -95,15 +96,26 @@ pub struct DatasetStats {
 struct Shared {
     session: Session,
     config: BrokerConfig,
-    /// Timeout replies go through this thread: they are made when zenoh drops a finished get's
-    /// callback, with its own locks held, and replying from there deadlocks the session.
-    late: Mutex<mpsc::Sender<(Query, Message)>>,
+    /// Timeout replies and acknowledgements go out from their own thread: a timeout reply is
+    /// made when zenoh drops a finished get's callback, with its own locks held, and replying
+    /// from there deadlocks the session; acknowledgements follow fsyncs, off zenoh's threads.
+    out: Mutex<mpsc::Sender<Outgoing>>,
     registry: Registry,
     store: Mutex<Store>,
     counters: Counters,
 }
 
+enum Outgoing {
+    Reply(Query, Message),
+    Put(String, Message),
+}
+
 impl Shared {
+    fn send(&self, o: Outgoing) {
+        let out = self.out.lock().unwrap_or_else(|p| p.into_inner());
+        let _ = out.send(o);
+    }
+
     fn store(&self) -> std::sync::MutexGuard<'_, Store> {
         self.store.lock().unwrap_or_else(|p| p.into_inner())
     }
@@ -125,19 +137,33 @@ pub struct Broker {
 impl Broker {
     pub fn start(session: &Session, config: BrokerConfig) -> Result<Broker, BrokerError> {
         let store = Store::open(&config.store)?;
-        let (late, late_rx) = mpsc::channel::<(Query, Message)>();
+        let (out, out_rx) = mpsc::channel::<Outgoing>();
+        let s2 = session.clone();
         std::thread::Builder::new()
-            .name("broker-timeouts".into())
+            .name("broker-out".into())
             .spawn(move || {
-                for (q, m) in late_rx {
-                    exchange::reply(&q, &m);
+                for o in out_rx {
+                    match o {
+                        Outgoing::Reply(q, m) => exchange::reply(&q, &m),
+                        Outgoing::Put(key, m) => {
+                            let sent = wire::encode(&m).map_err(|e| e.to_string()).and_then(|f| {
+                                s2.put(&key, f)
+                                    .congestion_control(CongestionControl::Block)
+                                    .wait()
+                                    .map_err(|e| e.to_string())
+                            });
+                            if let Err(e) = sent {
+                                tracing::warn!("put on {key}: {e}");
+                            }
+                        }
+                    }
                 }
             })
-            .map_err(|e| zerr("starting the timeout thread", e))?;
+            .map_err(|e| zerr("starting the output thread", e))?;
         let shared = Arc::new(Shared {
             session: session.clone(),
             config,
-            late: Mutex::new(late),
+            out: Mutex::new(out),
             registry: Registry::default(),
             store: Mutex::new(store),
             counters: Counters::default(),
@@ -200,8 +226,21 @@ impl Broker {
                     match exchange::decode(Some(sample.payload())) {
                         Ok(Message::ProcedureRecords(b)) if Some(b.learner.as_str()) == learner => {
                             let learner = b.learner.clone();
-                            if let Err(e) = s.store().append(b) {
-                                tracing::error!("dataset {learner}: {e}");
+                            let mut store = s.store();
+                            match store.append(b) {
+                                Ok(a) => {
+                                    let next_seq = store.datasets[&learner].records.len() as u64;
+                                    drop(store);
+                                    if let Ok(key) = keys::dataset_ack(&learner) {
+                                        let ack = DatasetAck {
+                                            learner,
+                                            next_seq,
+                                            gap: a.refused > 0,
+                                        };
+                                        s.send(Outgoing::Put(key, Message::DatasetAck(ack)));
+                                    }
+                                }
+                                Err(e) => tracing::error!("dataset {learner}: {e}"),
                             }
                         }
                         Ok(m) => s.bad_frame(
@@ -457,8 +496,7 @@ impl Drop for Pending {
                 ErrorCode::Timeout,
                 format!("teacher {} did not answer within {ms} ms", self.teacher),
             );
-            let late = self.shared.late.lock().unwrap_or_else(|p| p.into_inner());
-            let _ = late.send((q, m));
+            self.shared.send(Outgoing::Reply(q, m));
         }
     }
 }

@@ -3,11 +3,15 @@
 //! uncompressed chunks), and the answers to dataset queries.
 //!
 //! A dataset is always the prefix 0..n of its learner's records: a duplicate is skipped, a
-//! record after a gap is refused and counted (the learner's stream is reliable; the fault work
-//! adds retransmission). Each batch is written as a chunk and flushed to the file before the next
-//! is taken; the file is finished (indexes, footer) when the broker stops. At start the store
-//! reads its folder back; a file torn by a crash gives the records before the tear, and is
-//! rewritten whole.
+//! record after a gap is refused and counted, and the broker's acknowledgement (DatasetAck)
+//! tells the learner where to resend from.
+//!
+//! Durability: each batch is written as one MCAP chunk, flushed and fsynced (`sync_data`) before
+//! it is acknowledged, so an acknowledged record survives a SIGKILL or a power cut. The file is
+//! finished (summary, footer) when the broker stops. At start the store reads its folder back; a
+//! file torn by a crash (a chunk half written, no footer) gives the records of its whole chunks,
+//! and is rewritten into `LEARNER.mcap.tmp`, fsynced and renamed over the original (then the
+//! folder fsynced), so that a crash during recovery loses nothing either.
 
 use common::wire::{ProcedureRecordMsg, ProcedureRecords, MAX_FRAME_BYTES};
 use common::Space;
@@ -49,6 +53,8 @@ pub struct Appended {
 
 struct DatasetFile {
     writer: mcap::Writer<BufWriter<File>>,
+    /// The same file, to fsync it under the writer.
+    sync: File,
     channel: u16,
 }
 
@@ -63,9 +69,13 @@ pub struct Dataset {
 }
 
 impl Dataset {
-    fn open_file(&mut self) -> Result<(), StoreError> {
-        let path = &self.path;
+    /// Creates the dataset's file at `at` (its path, or a temporary one to rename).
+    fn open_file(&mut self, at: &Path) -> Result<(), StoreError> {
+        let path = at;
         let f = File::create(path).map_err(|e| file_err(path, format!("cannot create: {e}")))?;
+        let sync = f
+            .try_clone()
+            .map_err(|e| file_err(path, format!("cannot reopen: {e}")))?;
         let mut writer = mcap::WriteOptions::new()
             .compression(None)
             .chunk_size(None)
@@ -82,7 +92,11 @@ impl Dataset {
         let channel = writer
             .add_channel(schema, TOPIC, "json", &meta)
             .map_err(|e| file_err(path, e))?;
-        self.file = Some(DatasetFile { writer, channel });
+        self.file = Some(DatasetFile {
+            writer,
+            sync,
+            channel,
+        });
         Ok(())
     }
 
@@ -103,8 +117,9 @@ impl Dataset {
                 )
                 .map_err(|e| file_err(&path, e))?;
         }
-        // The batch's chunk goes to the file now.
-        f.writer.flush().map_err(|e| file_err(&path, e))
+        // The batch's chunk goes to the file and to the disk before it is acknowledged.
+        f.writer.flush().map_err(|e| file_err(&path, e))?;
+        f.sync.sync_data().map_err(|e| file_err(&path, e))
     }
 
     /// Appends a batch (records must continue the dataset), writing what it stores.
@@ -183,6 +198,15 @@ impl Store {
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
             .collect();
+        // A temporary file is a recovery a crash interrupted: its original is still whole.
+        for e in std::fs::read_dir(dir)
+            .map_err(|e| file_err(dir, e))?
+            .flatten()
+        {
+            if e.path().to_string_lossy().ends_with(".mcap.tmp") {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
         files.sort();
         for path in files {
             let (learner, setup, records) = read_dataset(&path)?;
@@ -194,31 +218,45 @@ impl Store {
                 records.len(),
                 path.display()
             );
-            let batch = ProcedureRecords {
+            let tmp = path.with_extension("mcap.tmp");
+            store.create(&learner, &setup, &tmp)?;
+            store.append(ProcedureRecords {
                 learner: learner.clone(),
                 setup,
                 records,
-            };
-            store.append(batch)?;
+            })?;
+            let target = dir.join(format!("{learner}.mcap"));
+            std::fs::rename(&tmp, &target).map_err(|e| file_err(&tmp, e))?;
+            if target != path {
+                std::fs::remove_file(&path).map_err(|e| file_err(&path, e))?;
+            }
+            sync_dir(dir)?;
         }
         Ok(store)
+    }
+
+    fn create(&mut self, learner: &str, setup: &str, at: &Path) -> Result<(), StoreError> {
+        let mut d = Dataset {
+            learner: learner.to_string(),
+            setup: setup.to_string(),
+            records: Vec::new(),
+            totals: Appended::default(),
+            path: self.dir.join(format!("{learner}.mcap")),
+            file: None,
+        };
+        d.open_file(at)?;
+        self.datasets.insert(learner.to_string(), d);
+        self.learner_ids.push(learner.to_string());
+        Ok(())
     }
 
     /// Appends a batch of a learner's records (its dataset is created by its first batch).
     pub fn append(&mut self, batch: ProcedureRecords) -> Result<Appended, StoreError> {
         let learner = batch.learner.clone();
         if !self.datasets.contains_key(&learner) {
-            let mut d = Dataset {
-                learner: learner.clone(),
-                setup: batch.setup.clone(),
-                records: Vec::new(),
-                totals: Appended::default(),
-                path: self.dir.join(format!("{learner}.mcap")),
-                file: None,
-            };
-            d.open_file()?;
-            self.datasets.insert(learner.clone(), d);
-            self.learner_ids.push(learner.clone());
+            let path = self.dir.join(format!("{learner}.mcap"));
+            self.create(&learner, &batch.setup, &path)?;
+            sync_dir(&self.dir)?;
         }
         let id = self
             .learner_ids
@@ -250,6 +288,13 @@ impl Store {
         }
         Ok(())
     }
+}
+
+/// Makes a folder's entries (a new or renamed file) durable.
+fn sync_dir(dir: &Path) -> Result<(), StoreError> {
+    File::open(dir)
+        .and_then(|d| d.sync_all())
+        .map_err(|e| file_err(dir, format!("cannot sync the folder: {e}")))
 }
 
 /// A dataset file's learner, setup and records, up to a tear if the file was not finished.

@@ -52,6 +52,24 @@ impl TableConfig {
         p[0] >= self.x[0] && p[0] <= self.x[1] && p[1] >= self.y[0] && p[1] <= self.y[1]
     }
 
+    /// The touch rule: the tip moving from `prev` to `tip` (body frame) crosses the table top
+    /// downwards inside the rectangle; the touch is the crossing point. The simulated world
+    /// ([`crate::embodiment::YumiArm`]) and the table process (from the arm's joint feedback)
+    /// both use it.
+    pub fn crossing(&self, prev: [f64; 3], tip: [f64; 3]) -> Option<[f64; 2]> {
+        if prev[2] >= self.z && tip[2] < self.z {
+            let a = (prev[2] - self.z) / (prev[2] - tip[2]);
+            let p = [
+                prev[0] + (tip[0] - prev[0]) * a,
+                prev[1] + (tip[1] - prev[1]) * a,
+            ];
+            if self.contains(p) {
+                return Some(p);
+            }
+        }
+        None
+    }
+
     /// The bounds of an outcome space on this table.
     pub fn bounds(&self, space: Space) -> Bounds {
         let (x, y) = (self.x, self.y);

@@ -155,41 +155,44 @@ impl World {
             if let (Some(ts), Some(t)) = (traces.as_deref_mut(), trace) {
                 ts.push(t);
             }
-            let step = match end {
-                PrimitiveEnd::Collision => {
-                    cancelled = true;
-                    self.cancelled_step(&table, Cancel::Collision)
-                }
-                PrimitiveEnd::Air => Step {
-                    touch: None,
-                    effect: None,
-                    cancelled: None,
-                    objects: table.objects.clone(),
-                    outcomes: self.filter(table.outcomes()),
-                },
-                PrimitiveEnd::Touch(p) => match table.touch(&self.table, p) {
-                    Ok(effect) => Step {
-                        touch: Some(p),
-                        effect: Some(effect),
-                        cancelled: None,
-                        objects: table.objects.clone(),
-                        outcomes: self.filter(table.outcomes()),
-                    },
-                    Err(b) => {
-                        cancelled = true;
-                        Step {
-                            touch: Some(p),
-                            ..self.cancelled_step(&table, Cancel::Blocked(b))
-                        }
-                    }
-                },
-            };
+            let step = self.step_after(&mut table, end);
+            cancelled = step.cancelled.is_some();
             steps.push(step);
         }
         Ok(Episode { steps })
     }
 
-    fn cancelled_step(&self, table: &TableState, why: Cancel) -> Step {
+    /// The table's rules applied to how one primitive ended: the step it makes, `table` updated
+    /// (a touch picks, places or maintains; a blocked touch or a collision changes nothing).
+    /// [`World::execute`] and the table process of a physical robot both make their steps here.
+    pub fn step_after(&self, table: &mut TableState, end: PrimitiveEnd) -> Step {
+        match end {
+            PrimitiveEnd::Collision => self.cancelled_step(table, Cancel::Collision),
+            PrimitiveEnd::Air => Step {
+                touch: None,
+                effect: None,
+                cancelled: None,
+                objects: table.objects.clone(),
+                outcomes: self.filter(table.outcomes()),
+            },
+            PrimitiveEnd::Touch(p) => match table.touch(&self.table, p) {
+                Ok(effect) => Step {
+                    touch: Some(p),
+                    effect: Some(effect),
+                    cancelled: None,
+                    objects: table.objects.clone(),
+                    outcomes: self.filter(table.outcomes()),
+                },
+                Err(b) => Step {
+                    touch: Some(p),
+                    ..self.cancelled_step(table, Cancel::Blocked(b))
+                },
+            },
+        }
+    }
+
+    /// A step that reached nothing, for `why`.
+    pub fn cancelled_step(&self, table: &TableState, why: Cancel) -> Step {
         Step {
             touch: None,
             effect: None,

@@ -1,6 +1,12 @@
 //! A learner's procedure dataset on the network: the publisher that streams its records to the
 //! broker as it learns (CongestionControl::Block: a record is never dropped on a full queue), and
 //! the batch fetch of another learner's dataset at start (SGIM-TL).
+//!
+//! The stream is reliable end to end: the broker acknowledges what it has synced to disk
+//! (DatasetAck: every record before next_seq), and the publisher resends from the last
+//! acknowledgement when the broker reports a gap (it restarted, or a link was cut) or when an
+//! acknowledgement is overdue. The learner keeps every record in memory anyway, so nothing is
+//! buffered twice; the broker skips duplicates, so a resend never doubles a record.
 
 use crate::error::FleetError;
 use crate::exchange;
@@ -9,13 +15,25 @@ use common::wire::{
     self, keys, DatasetQuery, Message, ProcedureRecordMsg, ProcedureRecords, WireError,
 };
 use common::World;
-use std::time::Duration;
-use zenoh::pubsub::Publisher;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
 use zenoh::{Session, Wait};
 
 /// Records per published batch: about 200 bytes each, far below the 1 MiB frame limit.
 pub const PUBLISH_BATCH: usize = 1000;
+
+/// Resend unacknowledged records after this long without an acknowledgement.
+pub const RESEND_AFTER: Duration = Duration::from_millis(1000);
+
+#[derive(Debug, Default)]
+struct Acks {
+    /// Every record before this is on the broker's disk.
+    next: usize,
+    /// The broker saw a gap: resend from `next`.
+    gap: bool,
+}
 
 /// Streams a learner's procedure records, numbered 0, 1, 2...
 pub struct DatasetPublisher {
@@ -23,6 +41,10 @@ pub struct DatasetPublisher {
     setup: String,
     publisher: Publisher<'static>,
     sent: usize,
+    last_send: Instant,
+    resends: usize,
+    acks: Arc<Mutex<Acks>>,
+    _ack_subscriber: Subscriber<()>,
 }
 
 impl DatasetPublisher {
@@ -33,16 +55,76 @@ impl DatasetPublisher {
             .congestion_control(CongestionControl::Block)
             .wait()
             .map_err(|e| FleetError::zenoh(format!("publisher {key}"), e))?;
+        let acks = Arc::new(Mutex::new(Acks::default()));
+        let (a, me) = (acks.clone(), learner.to_string());
+        let key = keys::dataset_ack(learner)?;
+        let ack_subscriber = session
+            .declare_subscriber(key.clone())
+            .callback(
+                move |sample| match wire::decode(&sample.payload().to_bytes()) {
+                    Ok(Message::DatasetAck(ack)) if ack.learner == me => {
+                        let mut a = a.lock().unwrap_or_else(|p| p.into_inner());
+                        // Acknowledgements may come out of order: keep the furthest, but a gap
+                        // report (a restarted broker) is believed as it is.
+                        if ack.gap {
+                            a.next = ack.next_seq as usize;
+                            a.gap = true;
+                        } else {
+                            a.next = a.next.max(ack.next_seq as usize);
+                        }
+                    }
+                    Ok(_) => {
+                        tracing::warn!("{me}: a frame on its ack key that is not its DatasetAck")
+                    }
+                    Err(e) => tracing::warn!("{me}: refused an acknowledgement: {e}"),
+                },
+            )
+            .wait()
+            .map_err(|e| FleetError::zenoh(format!("subscriber {key}"), e))?;
         Ok(DatasetPublisher {
             learner: learner.to_string(),
             setup: setup.to_string(),
             publisher,
             sent: 0,
+            last_send: Instant::now(),
+            resends: 0,
+            acks,
+            _ack_subscriber: ack_subscriber,
         })
     }
 
-    /// Publishes the records of `all` (the learner's whole procedure memory) not sent yet.
+    /// Records the broker has acknowledged (on its disk).
+    pub fn acked(&self) -> usize {
+        self.acks.lock().unwrap_or_else(|p| p.into_inner()).next
+    }
+
+    /// How many times the stream went back to the last acknowledgement.
+    pub fn resends(&self) -> usize {
+        self.resends
+    }
+
+    /// Goes back to the last acknowledgement if the broker reported a gap, or if records sent
+    /// have waited for their acknowledgement longer than [`RESEND_AFTER`].
+    fn rewind(&mut self) {
+        let mut a = self.acks.lock().unwrap_or_else(|p| p.into_inner());
+        let overdue = a.next < self.sent && self.last_send.elapsed() > RESEND_AFTER;
+        if (a.gap || overdue) && a.next < self.sent {
+            tracing::info!(
+                "{}: resending from record {} (sent up to {})",
+                self.learner,
+                a.next,
+                self.sent
+            );
+            self.sent = a.next;
+            self.resends += 1;
+        }
+        a.gap = false;
+    }
+
+    /// Publishes the records of `all` (the learner's whole procedure memory) not sent yet, and
+    /// again those not acknowledged in time.
     pub fn publish(&mut self, all: &[TransferRecord]) -> Result<usize, FleetError> {
+        self.rewind();
         let start = self.sent;
         while self.sent < all.len() {
             let end = (self.sent + PUBLISH_BATCH).min(all.len());
@@ -68,8 +150,23 @@ impl DatasetPublisher {
                 .wait()
                 .map_err(|e| FleetError::zenoh("publishing procedure records", e))?;
             self.sent = end;
+            self.last_send = Instant::now();
         }
-        Ok(self.sent - start)
+        Ok(self.sent.saturating_sub(start))
+    }
+
+    /// Publishes what is left and waits at most `limit` until the broker has acknowledged every
+    /// record, resending as needed. Returns the records acknowledged.
+    pub fn finish(&mut self, all: &[TransferRecord], limit: Duration) -> Result<usize, FleetError> {
+        let end = Instant::now() + limit;
+        loop {
+            self.publish(all)?;
+            let acked = self.acked();
+            if acked >= all.len() || Instant::now() > end {
+                return Ok(acked);
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
     }
 
     /// Records published so far.

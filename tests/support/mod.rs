@@ -1,7 +1,9 @@
 //! What the CLI tests share: running `sgim`, checking refusals, scratch folders.
 #![allow(dead_code)] // each test binary uses its own part
 
+pub mod fleet;
 pub mod procs;
+pub mod proxy;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};

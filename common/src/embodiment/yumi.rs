@@ -338,18 +338,16 @@ impl Embodiment for YumiArm {
             }
             self.spec.chain.link_poses_trig(&q, &sc, &mut frames);
             let tip = frames[self.tip].pos;
-            if prev_tip.z >= table.z && tip.z < table.z {
-                let a = (prev_tip.z - table.z) / (prev_tip.z - tip.z);
-                let p = prev_tip + (tip - prev_tip) * a;
-                if table.contains([p.x, p.y]) {
-                    if self.first_contact_except_tip(&frames) {
-                        state.copy_from_slice(&q);
-                        return PrimitiveEnd::Collision;
-                    }
-                    // The table stops the arm at its last pose above the top.
-                    state.copy_from_slice(&prev_q);
-                    return PrimitiveEnd::Touch([p.x, p.y]);
+            if let Some(p) =
+                table.crossing([prev_tip.x, prev_tip.y, prev_tip.z], [tip.x, tip.y, tip.z])
+            {
+                if self.first_contact_except_tip(&frames) {
+                    state.copy_from_slice(&q);
+                    return PrimitiveEnd::Collision;
                 }
+                // The table stops the arm at its last pose above the top.
+                state.copy_from_slice(&prev_q);
+                return PrimitiveEnd::Touch(p);
             }
             if self.first_contact(&frames).is_some() {
                 state.copy_from_slice(&q);

@@ -1,0 +1,156 @@
+//! Faults on loopback: the broker killed and restarted during a run, a zenoh link cut and
+//! restored between a learner and the router, a teacher gone with requests pending. Each time
+//! the learner goes on with its autonomous strategies, reconnects, and loses no record.
+
+mod support;
+
+use common::wire::{self, Message, TeacherAnnouncement};
+use std::time::{Duration, Instant};
+use support::fleet::*;
+use support::procs::{endpoint, free_port};
+use support::proxy::Proxy;
+use support::Scratch;
+use zenoh::Wait;
+
+/// The agent's records all reached the broker's disk: its summary's procedures, the records it
+/// had acknowledged, and the broker's dataset (read back from its file) agree.
+fn no_record_lost(dir: &Scratch) {
+    let agent = json(&dir.0.join("right/summary.json"));
+    eprintln!("agent: {}", agent["fleet"]);
+    let procedures = agent["procedures"].as_u64().unwrap();
+    assert!(procedures > 0);
+    assert_eq!(
+        agent["fleet"]["acknowledged_records"].as_u64().unwrap(),
+        procedures,
+        "{}",
+        agent["fleet"]
+    );
+    let (_, _, stored) =
+        broker::store::read_dataset(&dir.0.join("broker/datasets/right.mcap")).unwrap();
+    assert_eq!(stored.len() as u64, procedures);
+    assert!(stored.iter().enumerate().all(|(i, r)| r.seq == i as u64));
+}
+
+#[test]
+fn the_broker_killed_and_restarted_loses_no_record() {
+    let dir = Scratch::new("faults-broker");
+    let ep = endpoint(free_port());
+    let mut b = broker(&dir, &ep);
+    let _t = teacher(&dir, &ep, "teachers", &[]);
+    let s = session(&ep);
+    wait_registry(&s, |l| l.len() == 8, READY);
+    drop(s);
+    let mut a = long_agent(&dir, &ep);
+    wait_iterations(&mut a, 2000);
+    b.kill();
+    let at_kill = last_iteration(&a);
+    wait_iterations(&mut a, at_kill + 2000); // learning alone
+    let mut b = broker(&dir, &ep);
+    let s = session(&ep);
+    let back = wait_registry(&s, |l| l.len() == 8, Duration::from_secs(30));
+    eprintln!("teachers routable again {back:?} after the broker's restart");
+    let at_restart = last_iteration(&a);
+    wait_iterations(&mut a, at_restart + 4000);
+    assert!(a.terminate(READY), "agent:\n{}", a.log_text());
+    assert!(b.terminate(READY), "broker:\n{}", b.log_text());
+    no_record_lost(&dir);
+    let agent = json(&dir.0.join("right/summary.json"));
+    let req = &agent["fleet"]["requests"];
+    assert!(req["failed"].as_u64().unwrap() > 0, "{req}");
+    // The restarted broker routed requests again.
+    let after = json(&dir.0.join("broker/summary.json"));
+    assert!(after["answered"].as_u64().unwrap() > 0, "{after}");
+}
+
+#[test]
+fn a_cut_link_is_restored_and_loses_no_record() {
+    let dir = Scratch::new("faults-link");
+    let port = free_port();
+    let ep = endpoint(port);
+    let mut b = broker(&dir, &ep);
+    let _t = teacher(&dir, &ep, "teachers", &[]);
+    let s = session(&ep);
+    wait_registry(&s, |l| l.len() == 8, READY);
+    let proxy = Proxy::start(port);
+    let mut a = long_agent(&dir, &endpoint(proxy.port));
+    wait_iterations(&mut a, 2000);
+    proxy.cut();
+    let at_cut = last_iteration(&a);
+    wait_iterations(&mut a, at_cut + 2000);
+    proxy.restore();
+    let at_restore = last_iteration(&a);
+    wait_iterations(&mut a, at_restore + 5000);
+    assert!(a.terminate(READY), "agent:\n{}", a.log_text());
+    assert!(b.terminate(READY), "broker:\n{}", b.log_text());
+    no_record_lost(&dir);
+    let agent = json(&dir.0.join("right/summary.json"));
+    assert!(agent["fleet"]["requests"]["failed"].as_u64().unwrap() > 0);
+}
+
+/// A teacher of the test's own (raw zenoh) that holds every request and never answers, then
+/// goes away with requests pending: the broker answers Timeout after 150 ms, the learner
+/// falls back, and no request waits past its own 200 ms by much.
+#[test]
+fn a_teacher_gone_with_requests_pending_hangs_no_request() {
+    let dir = Scratch::new("faults-teacher");
+    let ep = endpoint(free_port());
+    let _b = broker(&dir, &ep);
+    let _t = teacher(&dir, &ep, "teachers", &["--only", "ActionTeacher0"]);
+    let s = session(&ep);
+    wait_registry(&s, |l| l.len() == 1, READY);
+    let mute = session(&ep);
+    let held: std::sync::Arc<std::sync::Mutex<Vec<zenoh::query::Query>>> = Default::default();
+    let h = held.clone();
+    let _info = mute
+        .declare_queryable("sgim/teachers/simulation.ProceduralTeacher1/info")
+        .callback(|q| {
+            let a = TeacherAnnouncement {
+                name: "simulation.ProceduralTeacher1".into(),
+                kind: common::teacher::TeacherKind::Procedure,
+                domains: vec![common::Space::Omega1],
+            };
+            let f = wire::encode(&Message::TeacherAnnouncement(a)).unwrap();
+            q.reply(q.key_expr().clone(), f).wait().unwrap();
+        })
+        .wait()
+        .unwrap();
+    let _demo = mute
+        .declare_queryable("sgim/teachers/simulation.ProceduralTeacher1/demo")
+        .callback(move |q| h.lock().unwrap().push(q))
+        .wait()
+        .unwrap();
+    let token = mute
+        .liveliness()
+        .declare_token("sgim/teachers/simulation.ProceduralTeacher1")
+        .wait()
+        .unwrap();
+    wait_registry(&s, |l| l.len() == 2, READY);
+    let mut a = long_agent(&dir, &ep);
+    let t = Instant::now();
+    while held.lock().unwrap().is_empty() {
+        assert!(t.elapsed() < READY, "the learner never asked");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // Gone, with a request pending.
+    drop(token);
+    mute.close().wait().unwrap();
+    let at = last_iteration(&a);
+    wait_iterations(&mut a, at + 3000);
+    assert!(a.terminate(READY), "agent:\n{}", a.log_text());
+    let agent = json(&dir.0.join("right/summary.json"));
+    let req = &agent["fleet"]["requests"];
+    assert!(
+        agent["teacher_failures"]["ProceduralTeacher1"]
+            .as_u64()
+            .unwrap()
+            > 0
+    );
+    assert!(
+        agent["teacher_requests"]["ActionTeacher0"]
+            .as_u64()
+            .unwrap()
+            > 0
+    );
+    assert!(req["max_us"].as_u64().unwrap() < 2_000_000, "{req}");
+    drop(held);
+}

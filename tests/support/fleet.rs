@@ -1,0 +1,123 @@
+//! Fleet processes and checks that several test files share.
+
+use super::procs::Proc;
+use super::{root, Scratch};
+use serde_json::Value;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+pub const READY: Duration = Duration::from_secs(60);
+pub const SIMULATION: &str = "configs/setups/simulation.toml";
+
+pub fn json(path: &Path) -> Value {
+    let text =
+        std::fs::read_to_string(path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+/// A session of the test itself, a client of the broker at `ep`.
+pub fn session(ep: &str) -> zenoh::Session {
+    fleet::session::open(
+        &root().join("configs/zenoh/client.json5"),
+        &fleet::Endpoints {
+            listen: vec![],
+            connect: vec![ep.to_string()],
+        },
+    )
+    .unwrap()
+}
+
+/// Waits until the broker's registry satisfies `cond`; returns how long it took.
+pub fn wait_registry(
+    s: &zenoh::Session,
+    cond: impl Fn(&[String]) -> bool,
+    limit: Duration,
+) -> Duration {
+    let t = Instant::now();
+    loop {
+        let live = fleet::launch::live_teachers(s).unwrap_or_default();
+        if cond(&live) {
+            return t.elapsed();
+        }
+        assert!(
+            t.elapsed() < limit,
+            "registry still {live:?} after {limit:?}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// The last "iteration N" an agent logged.
+pub fn last_iteration(p: &Proc) -> usize {
+    p.log_text()
+        .lines()
+        .filter_map(|l| l.rsplit("iteration ").next()?.trim().parse().ok())
+        .max()
+        .unwrap_or(0)
+}
+
+pub fn wait_iterations(p: &mut Proc, n: usize) {
+    let t = Instant::now();
+    while last_iteration(p) < n {
+        assert!(
+            t.elapsed() < READY,
+            "agent stuck at {}:\n{}",
+            last_iteration(p),
+            p.log_text()
+        );
+        if let Some(s) = p.child.as_mut().unwrap().try_wait().unwrap() {
+            panic!("agent exited ({s}):\n{}", p.log_text());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+pub fn broker(dir: &Scratch, ep: &str) -> Proc {
+    let mut b = Proc::start(
+        "broker",
+        &dir.0,
+        &["broker", "--listen", ep, "--out", &dir.path("broker")],
+    );
+    b.wait_ready(READY);
+    b
+}
+
+pub fn teacher(dir: &Scratch, ep: &str, name: &str, extra: &[&str]) -> Proc {
+    let mut args = vec!["teacher", "--setup", SIMULATION, "--connect", ep];
+    args.extend_from_slice(extra);
+    let mut t = Proc::start(name, &dir.0, &args);
+    t.wait_ready(READY);
+    t
+}
+
+/// A right-arm SGIM-PB agent far longer than the test lets it run: the test stops it.
+pub fn long_agent(dir: &Scratch, ep: &str) -> Proc {
+    let mut a = Proc::start(
+        "agent",
+        &dir.0,
+        &[
+            "agent",
+            "--name",
+            "right",
+            "--setup",
+            SIMULATION,
+            "--algorithm",
+            "SGIM-PB",
+            "--iterations",
+            "10000000",
+            "--seed",
+            "3",
+            "--out",
+            &dir.path("right"),
+            "--connect",
+            ep,
+            "--no-record",
+            "--evaluate-every",
+            "1000000",
+            "--execution-sample",
+            "5",
+        ],
+    );
+    a.wait_ready(READY);
+    a
+}
