@@ -307,11 +307,14 @@ pub fn run_agent_checkpointed(
         checkpoint_config.as_ref(),
         resume,
     )?;
-    // The last records, if the last hook call could not send them.
-    publisher.publish(&out.procedures)?;
+    // The last records, and the broker's acknowledgement of all of them (bounded: a broker that
+    // is gone leaves them unacknowledged, which the summary says).
+    let acked = publisher.finish(&out.procedures, spec.timeouts.dataset)?;
     summary["fleet"] = json!({
         "learner": spec.name,
         "published_records": publisher.sent(),
+        "acknowledged_records": acked,
+        "resends": publisher.resends(),
         "transfer_from": spec.transfer_from,
         "transfer_fetch_seconds": fetch_seconds,
         "live_transfer": spec.live_transfer,
