@@ -20,6 +20,12 @@ use std::sync::Arc;
 use std::time::Duration;
 
 /// The file format of a setup.
+/// Bounds on a setup's sizes, so that a typo cannot make a process allocate without end.
+pub const MAX_PLANAR_JOINTS: usize = 1000;
+pub const MAX_TESTBENCH_GOALS: usize = 10_000_000;
+pub const MAX_TEACHER_DEMOS: usize = 10_000_000;
+pub const MAX_DMP_STEPS: usize = 1_000_000;
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SetupFile {
@@ -222,6 +228,16 @@ impl Setup {
         validate_table(path, &config.table, &spaces)?;
         validate_teachers(path, &config.teachers, &spaces)?;
         validate_driver(path, &config.driver)?;
+        if config.testbench.goals > MAX_TESTBENCH_GOALS {
+            return Err(ConfigError::invalid(
+                path,
+                "testbench.goals",
+                format!(
+                    "{} goals: at most {MAX_TESTBENCH_GOALS}",
+                    config.testbench.goals
+                ),
+            ));
+        }
         if config.testbench.goals < spaces.len() {
             return Err(ConfigError::invalid(
                 path,
@@ -232,11 +248,11 @@ impl Setup {
         let embodiment: Arc<dyn Embodiment> = match &config.robot {
             RobotFile::Yumi(y) => Arc::new(build_yumi(path, y, &config.table)?),
             RobotFile::Planar(p) => {
-                if p.joints == 0 {
+                if p.joints == 0 || p.joints > MAX_PLANAR_JOINTS {
                     return Err(ConfigError::invalid(
                         path,
                         "robot.joints",
-                        "must be at least 1",
+                        format!("{} joints: 1 to {MAX_PLANAR_JOINTS}", p.joints),
                     ));
                 }
                 positive(path, "robot.ratio", p.ratio)?;
@@ -386,11 +402,11 @@ fn validate_teachers(
                     "an action teacher needs a repertoire size",
                 ))
             }
-            (_, Some(0)) => {
+            (_, Some(n)) if n == 0 || n > MAX_TEACHER_DEMOS => {
                 return Err(ConfigError::invalid(
                     path,
                     field("demos"),
-                    "must be at least 1",
+                    format!("{n} demonstrations: 1 to {MAX_TEACHER_DEMOS}"),
                 ))
             }
             _ => {}
@@ -557,6 +573,13 @@ fn build_yumi(path: &Path, y: &YumiFile, table: &TableConfig) -> Result<YumiArm,
     }
     positive(path, "robot.dmp.tau", y.dmp.tau)?;
     positive(path, "robot.dmp.dt", y.dmp.dt)?;
+    if y.dmp.tau / y.dmp.dt > MAX_DMP_STEPS as f64 {
+        return Err(ConfigError::invalid(
+            path,
+            "robot.dmp.dt",
+            format!("tau / dt is over {MAX_DMP_STEPS} integration steps per primitive"),
+        ));
+    }
     positive(path, "robot.dmp.k", y.dmp.k)?;
     positive(path, "robot.dmp.alpha", y.dmp.alpha)?;
     if let Some(d) = y.dmp.d {
