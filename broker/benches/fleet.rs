@@ -31,7 +31,11 @@ fn root() -> PathBuf {
 fn open(file: &str, listen: Vec<String>, connect: Vec<String>) -> zenoh::Session {
     fleet::session::open(
         &root().join("configs/zenoh").join(file),
-        &Endpoints { listen, connect },
+        &Endpoints {
+            listen,
+            connect,
+            ..Default::default()
+        },
     )
     .unwrap()
 }

@@ -527,6 +527,7 @@ fn wait_registered(
         &Endpoints {
             listen: Vec::new(),
             connect: vec![endpoint.to_string()],
+            ..Default::default()
         },
     )?;
     let end = Instant::now() + limit;

@@ -6,6 +6,7 @@
 //! - [`remote_teacher`]: the [`common::teacher::Teacher`] a fleet learner asks, through the broker.
 //! - [`dataset`]: a learner's procedure records streamed to the broker, and fetched back (SGIM-TL).
 //! - [`agent`]: a learner agent (`sgim agent`), with the same outputs as `sgim run`.
+//! - [`security`]: user/password authentication and the members' access control.
 //! - [`launch`]: fleet files (configs/fleet/) and `sgim fleet`, which starts every process.
 //!
 //! The broker itself is the `broker` crate.
@@ -16,6 +17,7 @@ pub mod error;
 pub mod exchange;
 pub mod launch;
 pub mod remote_teacher;
+pub mod security;
 pub mod session;
 pub mod teacher_server;
 

@@ -14,6 +14,23 @@ use zenoh::{Config, Session, Wait};
 pub struct Endpoints {
     pub listen: Vec<String>,
     pub connect: Vec<String>,
+    /// Authentication and access control (none: an open fleet).
+    pub security: Option<Security>,
+}
+
+/// A process's part in a secured fleet (docs/fleet.md, "Security").
+#[derive(Debug, Clone)]
+pub enum Security {
+    /// The broker's router: the credentials dictionary and the members file.
+    Router {
+        credentials: std::path::PathBuf,
+        members: crate::security::Members,
+    },
+    /// Any other process: its user name, its password from the credentials file.
+    Member {
+        credentials: std::path::PathBuf,
+        user: String,
+    },
 }
 
 fn json_list(v: &[String]) -> String {
@@ -44,6 +61,16 @@ pub fn config(file: &Path, endpoints: &Endpoints) -> Result<Config, FleetError> 
     }
     if !endpoints.connect.is_empty() {
         set("connect/endpoints", json_list(&endpoints.connect))?;
+    }
+    match &endpoints.security {
+        Some(Security::Router {
+            credentials,
+            members,
+        }) => crate::security::secure_router(&mut c, credentials, members)?,
+        Some(Security::Member { credentials, user }) => {
+            crate::security::secure_member(&mut c, credentials, user)?
+        }
+        None => {}
     }
     Ok(c)
 }

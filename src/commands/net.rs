@@ -17,6 +17,17 @@ pub struct NetArgs {
     /// Connects to this endpoint (the broker's router); repeatable; overrides the file.
     #[arg(long)]
     pub connect: Vec<String>,
+    /// A secured fleet's credentials: a file of user:password lines (the broker's router checks
+    /// clients against it; a member takes its own line).
+    #[arg(long)]
+    pub credentials: Option<PathBuf>,
+    /// This member's user name in the credentials file.
+    #[arg(long)]
+    pub user: Option<String>,
+    /// The broker only: the fleet's members by role (TOML: learners, teachers, observers), from
+    /// which it builds the router's access control.
+    #[arg(long)]
+    pub members: Option<PathBuf>,
 }
 
 impl NetArgs {
@@ -25,9 +36,25 @@ impl NetArgs {
             .zenoh
             .clone()
             .unwrap_or_else(|| PathBuf::from(default_file));
+        let security = match (&self.credentials, &self.user, &self.members) {
+            (None, None, None) => None,
+            (Some(c), None, Some(m)) => Some(fleet::session::Security::Router {
+                credentials: c.clone(),
+                members: fleet::security::Members::load(m)?,
+            }),
+            (Some(c), Some(u), None) => Some(fleet::session::Security::Member {
+                credentials: c.clone(),
+                user: u.clone(),
+            }),
+            _ => anyhow::bail!(
+                "security: the broker takes --credentials and --members; every other process \
+                 --credentials and --user"
+            ),
+        };
         let endpoints = fleet::Endpoints {
             listen: self.listen.clone(),
             connect: self.connect.clone(),
+            security,
         };
         fleet::session::open(&file, &endpoints)
             .with_context(|| format!("opening the zenoh session of {}", file.display()))

@@ -22,6 +22,7 @@ pub fn session(ep: &str) -> zenoh::Session {
         &fleet::Endpoints {
             listen: vec![],
             connect: vec![ep.to_string()],
+            ..Default::default()
         },
     )
     .unwrap()
