@@ -3,11 +3,17 @@
 //! broker's registry sees it arrive and leave, and answers its info, demo and repertoire
 //! queryables. Answers are computed in zenoh's callbacks: a demonstration is a lookup of
 //! microseconds.
+//!
+//! Every demo query is counted as served or refused (a refusal is logged at warn level with its
+//! reason). The info and repertoire queryables take no request: a query's payload, whatever it
+//! is, is not decoded, and the query is answered and counted (docs/protocol.md).
 
 use crate::error::FleetError;
 use crate::exchange::{self, Counters};
 use common::teacher::{Teacher, TeacherError};
 use common::wire::{keys, DemoReply, ErrorCode, Message, Repertoire, TeacherAnnouncement};
+use serde::Serialize;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::query::Queryable;
@@ -30,10 +36,26 @@ pub fn error_code(e: &TeacherError) -> ErrorCode {
     }
 }
 
+/// What a teacher server answered, over all its teachers.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct ServerCounts {
+    /// Demo queries answered with a demonstration.
+    pub served: u64,
+    /// Demo queries refused with an Error reply: bad frames (malformed, another version, wrong
+    /// dimensions, NaN...), other messages, and requests the teacher cannot answer.
+    pub refused: u64,
+    /// Info queries answered (their payloads are ignored).
+    pub info_queries: u64,
+    /// Repertoire queries answered (their payloads are ignored).
+    pub repertoire_queries: u64,
+}
+
 /// Teachers being served; dropping it (or [`TeacherServer::stop`]) withdraws them.
 pub struct TeacherServer {
     names: Vec<String>,
     counters: Arc<Counters>,
+    info_queries: Arc<AtomicU64>,
+    repertoire_queries: Arc<AtomicU64>,
     // Held: dropping a token or a queryable undeclares it.
     _tokens: Vec<LivelinessToken>,
     _queryables: Vec<Queryable<()>>,
@@ -49,6 +71,8 @@ impl TeacherServer {
         teachers: &[Arc<dyn Teacher>],
     ) -> Result<TeacherServer, FleetError> {
         let counters = Arc::new(Counters::default());
+        let info_queries = Arc::new(AtomicU64::new(0));
+        let repertoire_queries = Arc::new(AtomicU64::new(0));
         let mut queryables = Vec::new();
         let mut tokens = Vec::new();
         let mut names = Vec::new();
@@ -60,10 +84,14 @@ impl TeacherServer {
             info.name = name.clone();
             let announcement = Message::TeacherAnnouncement(TeacherAnnouncement::from_info(&info));
             let key = keys::teacher_info(&name)?;
+            let n = info_queries.clone();
             queryables.push(
                 session
                     .declare_queryable(&key)
-                    .callback(move |q| exchange::reply(&q, &announcement))
+                    .callback(move |q| {
+                        n.fetch_add(1, Ordering::Relaxed);
+                        exchange::reply(&q, &announcement)
+                    })
                     .wait()
                     .map_err(|e| FleetError::zenoh(format!("queryable {key}"), e))?,
             );
@@ -91,10 +119,14 @@ impl TeacherServer {
                     .map(|d| DemoReply::from_demo(0, &name, d))
                     .collect(),
             });
+            let n = repertoire_queries.clone();
             queryables.push(
                 session
                     .declare_queryable(&key)
-                    .callback(move |q| exchange::reply(&q, &repertoire))
+                    .callback(move |q| {
+                        n.fetch_add(1, Ordering::Relaxed);
+                        exchange::reply(&q, &repertoire)
+                    })
                     .wait()
                     .map_err(|e| FleetError::zenoh(format!("queryable {key}"), e))?,
             );
@@ -111,6 +143,8 @@ impl TeacherServer {
         Ok(TeacherServer {
             names,
             counters,
+            info_queries,
+            repertoire_queries,
             _tokens: tokens,
             _queryables: queryables,
         })
@@ -123,6 +157,17 @@ impl TeacherServer {
     /// (demonstrations served, requests refused) so far.
     pub fn counts(&self) -> (u64, u64) {
         self.counters.get()
+    }
+
+    /// Every count so far.
+    pub fn all_counts(&self) -> ServerCounts {
+        let (served, refused) = self.counters.get();
+        ServerCounts {
+            served,
+            refused,
+            info_queries: self.info_queries.load(Ordering::Relaxed),
+            repertoire_queries: self.repertoire_queries.load(Ordering::Relaxed),
+        }
     }
 }
 

@@ -13,6 +13,10 @@ pub struct Args {
     /// Serves only this teacher (repeatable; default: all the setup's teachers).
     #[arg(long)]
     only: Vec<String>,
+    /// Writes the counts (served, refused, info and repertoire queries) to this JSON file when
+    /// stopped.
+    #[arg(long)]
+    summary: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -39,7 +43,16 @@ pub fn run(a: Args) -> Result<()> {
     let server = fleet::teacher_server::TeacherServer::start(&session, &setup.name, &all)?;
     net::ready("teacher", serde_json::json!({ "teachers": server.names() }))?;
     net::wait_for(&stop);
-    let (served, refused) = server.counts();
-    tracing::info!("teachers stopped: {served} demonstrations served, {refused} requests refused");
+    let c = server.all_counts();
+    tracing::info!(
+        "teachers stopped: {} demonstrations served, {} requests refused",
+        c.served,
+        c.refused
+    );
+    if let Some(path) = &a.summary {
+        let summary = serde_json::json!({ "teachers": server.names(), "counts": c });
+        let text = serde_json::to_string_pretty(&summary)?;
+        std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
+    }
     Ok(())
 }
