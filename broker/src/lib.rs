@@ -103,6 +103,8 @@ struct Shared {
     registry: Registry,
     store: Mutex<Store>,
     counters: Counters,
+    /// One querier per teacher's demo key, declared at its first request.
+    queriers: Mutex<BTreeMap<String, Arc<zenoh::query::Querier<'static>>>>,
 }
 
 enum Outgoing {
@@ -167,6 +169,7 @@ impl Broker {
             registry: Registry::default(),
             store: Mutex::new(store),
             counters: Counters::default(),
+            queriers: Mutex::default(),
         });
         let mut queryables = Vec::new();
         let mut subscribers = Vec::new();
@@ -412,13 +415,37 @@ fn route(s: &Arc<Shared>, q: Query) {
     };
     // The callback owns `pending`: when the get ends (a reply, or the timeout) it is dropped,
     // and a query still unanswered then gets `Error Timeout`.
-    let sent = s
-        .session
-        .get(&key)
-        .payload(frame)
-        .timeout(s.config.forward_timeout)
-        .callback(move |reply: Reply| pending.answer(reply))
-        .wait();
+    let querier = {
+        let mut qs = s.queriers.lock().unwrap_or_else(|p| p.into_inner());
+        match qs.get(&key) {
+            Some(q) => Some(q.clone()),
+            None => match exchange::querier(&s.session, key.clone(), s.config.forward_timeout) {
+                Ok(q) => {
+                    let q = Arc::new(q);
+                    qs.insert(key.clone(), q.clone());
+                    Some(q)
+                }
+                Err(e) => {
+                    tracing::warn!("{e}");
+                    None
+                }
+            },
+        }
+    };
+    let sent = match querier {
+        Some(q) => q
+            .get()
+            .payload(frame)
+            .callback(move |reply: Reply| pending.answer(reply))
+            .wait(),
+        None => s
+            .session
+            .get(&key)
+            .payload(frame)
+            .timeout(s.config.forward_timeout)
+            .callback(move |reply: Reply| pending.answer(reply))
+            .wait(),
+    };
     if let Err(e) = sent {
         tracing::warn!("forwarding to {key}: {e}");
     }

@@ -94,6 +94,45 @@ pub fn ask(
         .timeout(timeout)
         .wait()
         .map_err(|e| FleetError::zenoh(format!("get {key}"), e))?;
+    first_reply(key, replies, timeout)
+}
+
+/// [`ask`] through a querier declared once (what a learner asks many times: it saves the
+/// key's resolution on every request).
+pub fn ask_querier(
+    querier: &zenoh::query::Querier<'static>,
+    m: &Message,
+    timeout: Duration,
+) -> Result<Message, FleetError> {
+    let key = querier.key_expr().as_str();
+    let frame = wire::encode(m)?;
+    let replies = querier
+        .get()
+        .payload(frame)
+        .wait()
+        .map_err(|e| FleetError::zenoh(format!("get {key}"), e))?;
+    first_reply(key, replies, timeout)
+}
+
+/// A querier on `key` with the timeout of its every get.
+pub fn querier(
+    session: &Session,
+    key: String,
+    timeout: Duration,
+) -> Result<zenoh::query::Querier<'static>, FleetError> {
+    session
+        .declare_querier(key.clone())
+        .target(QueryTarget::BestMatching)
+        .timeout(timeout)
+        .wait()
+        .map_err(|e| FleetError::zenoh(format!("querier {key}"), e))
+}
+
+fn first_reply(
+    key: &str,
+    replies: zenoh::handlers::FifoChannelHandler<zenoh::query::Reply>,
+    timeout: Duration,
+) -> Result<Message, FleetError> {
     match replies.recv() {
         Ok(reply) => match reply.result() {
             Ok(sample) => Ok(wire::decode(&sample.payload().to_bytes())?),

@@ -60,6 +60,8 @@ pub struct RemoteTeacher {
     repertoire_timeout: Duration,
     next_id: AtomicU64,
     stats: Arc<RequestStats>,
+    /// Declared once on the broker's demo key; `None` if it could not be (asked plainly then).
+    querier: Option<zenoh::query::Querier<'static>>,
 }
 
 impl RemoteTeacher {
@@ -76,7 +78,11 @@ impl RemoteTeacher {
         repertoire_timeout: Duration,
         stats: Arc<RequestStats>,
     ) -> RemoteTeacher {
+        let querier = exchange::querier(&session, keys::broker_demo(), timeout)
+            .map_err(|e| tracing::warn!("{e}"))
+            .ok();
         RemoteTeacher {
+            querier,
             info,
             fleet_name,
             session,
@@ -125,8 +131,11 @@ impl RemoteTeacher {
             kind: Some(self.info.kind),
             teacher: Some(self.fleet_name.clone()),
         });
-        let reply = exchange::ask(&self.session, &keys::broker_demo(), &m, self.timeout)
-            .map_err(|e| self.unavailable(e.to_string()))?;
+        let reply = match &self.querier {
+            Some(q) => exchange::ask_querier(q, &m, self.timeout),
+            None => exchange::ask(&self.session, &keys::broker_demo(), &m, self.timeout),
+        }
+        .map_err(|e| self.unavailable(e.to_string()))?;
         match reply {
             Message::DemoReply(r) if r.request_id == request_id && r.space == space => {
                 let d = r.to_demo().map_err(|e| self.unavailable(e.to_string()))?;
