@@ -318,7 +318,7 @@ impl Experiment {
                     algorithm: a.clone(),
                     run: r,
                     iterations: c.iterations,
-                    seed: c.seed + r as u64,
+                    seed: c.seed.wrapping_add(r as u64),
                     evaluate_every: c.evaluate_every,
                     execution_sample: c.execution_sample,
                 });
