@@ -439,3 +439,66 @@ fn a_new_kind_of_teacher_process_joins_the_fleet() {
     );
     assert_eq!(served.load(std::sync::atomic::Ordering::Relaxed), asked);
 }
+
+/// The Teachers baseline preloads every action teacher's repertoire: through the network, from
+/// the teacher processes, it is the one-process baseline bit for bit.
+#[test]
+fn the_teachers_baseline_preloads_repertoires_over_the_network() {
+    let dir = Scratch::new("fleet-teachers-baseline");
+    let ep = endpoint(free_port());
+    let _b = broker(&dir, &ep);
+    let _t = teacher(&dir, &ep, "teachers", &[]);
+    let s = session(&ep);
+    wait_registry(&s, |l| l.len() == 8, READY);
+    let common = [
+        "--setup",
+        SIMULATION,
+        "--algorithm",
+        "Teachers",
+        "--iterations",
+        "200",
+    ];
+    let mut a = Proc::start(
+        "agent",
+        &dir.0,
+        &[
+            &[
+                "agent",
+                "--name",
+                "tb",
+                "--connect",
+                &ep,
+                "--out",
+                &dir.path("fleet"),
+                "--evaluate-every",
+                "100",
+                "--no-record",
+            ][..],
+            &common[..],
+        ]
+        .concat(),
+    );
+    a.wait_ready(READY);
+    assert!(
+        a.wait_exit(Duration::from_secs(120)),
+        "agent:\n{}",
+        a.log_text()
+    );
+    support::ok(&support::sgim(
+        &[
+            &[
+                "run",
+                "--out",
+                &dir.path("single"),
+                "--evaluate-every",
+                "100",
+                "--no-record",
+            ][..],
+            &common[..],
+        ]
+        .concat(),
+    ));
+    let a = std::fs::read(dir.0.join("fleet/evaluation.csv")).unwrap();
+    let b = std::fs::read(dir.0.join("single/evaluation.csv")).unwrap();
+    assert!(a == b, "the baseline differs over the network");
+}
