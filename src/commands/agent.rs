@@ -60,7 +60,7 @@ pub struct Args {
     #[arg(long, default_value_t = agents::record::DEFAULT_TRACE_EVERY)]
     trace_every: usize,
     /// Writes OUT/checkpoint.bin every C iterations and when stopped by SIGINT/SIGTERM; 0: never.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 5000)]
     checkpoint_every: usize,
     /// Goes on from DIR/checkpoint.bin: give the interrupted agent's flags again (checked
     /// against the checkpoint).

@@ -45,7 +45,7 @@ pub struct Args {
     #[arg(long)]
     trace_every: Option<usize>,
     /// Writes OUT/checkpoint.bin every C iterations and when stopped by SIGINT/SIGTERM; 0: never
-    /// [default: 1000].
+    /// [default: 5000; at 25,000 SGIM-PB iterations a checkpoint is 50 MB and 0.25 s].
     #[arg(long)]
     checkpoint_every: Option<usize>,
     /// Goes on from DIR/checkpoint.bin (after a kill, a signal or a crash). The run's flags are
@@ -147,7 +147,7 @@ fn flags(a: Args, c: Option<&Checkpoint>) -> Result<Flags> {
         no_record: a.no_record || either(c, "no-record", None::<bool>).unwrap_or(false),
         trace_every: either(c, "trace-every", a.trace_every)
             .unwrap_or(agents::record::DEFAULT_TRACE_EVERY),
-        checkpoint_every: either(c, "checkpoint-every", a.checkpoint_every).unwrap_or(1000),
+        checkpoint_every: either(c, "checkpoint-every", a.checkpoint_every).unwrap_or(5000),
     })
 }
 
