@@ -442,6 +442,7 @@ fn route(s: &Arc<Shared>, q: Query) {
             .session
             .get(&key)
             .payload(frame)
+            .consolidation(zenoh::query::ConsolidationMode::None)
             .timeout(s.config.forward_timeout)
             .callback(move |reply: Reply| pending.answer(reply))
             .wait(),

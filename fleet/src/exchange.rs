@@ -6,7 +6,9 @@ use common::wire::{self, ErrorCode, ErrorReply, Message, WireError};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 use zenoh::bytes::ZBytes;
-use zenoh::query::{Query, QueryTarget};
+// Replies are delivered as they come (ConsolidationMode::None): zenoh's default (Latest) holds
+// every reply until the query's end, which costs a learner one more round trip per request.
+use zenoh::query::{ConsolidationMode, Query, QueryTarget};
 use zenoh::{Session, Wait};
 
 /// A decoded and validated frame.
@@ -91,6 +93,7 @@ pub fn ask(
         .get(key)
         .payload(frame)
         .target(QueryTarget::BestMatching)
+        .consolidation(ConsolidationMode::None)
         .timeout(timeout)
         .wait()
         .map_err(|e| FleetError::zenoh(format!("get {key}"), e))?;
@@ -123,6 +126,7 @@ pub fn querier(
     session
         .declare_querier(key.clone())
         .target(QueryTarget::BestMatching)
+        .consolidation(ConsolidationMode::None)
         .timeout(timeout)
         .wait()
         .map_err(|e| FleetError::zenoh(format!("querier {key}"), e))
