@@ -76,7 +76,7 @@ fn malformed(rng: &mut ChaCha8Rng, good: &[u8], i: usize) -> Vec<u8> {
         let mut f = good.to_vec();
         let n = f.len();
         match i % 8 {
-            0 if i % OVERSIZE_EVERY == 0 => f.resize(MAX_FRAME_BYTES + 1, 0),
+            0 if i.is_multiple_of(OVERSIZE_EVERY) => f.resize(MAX_FRAME_BYTES + 1, 0),
             0 => {
                 let len = rng.random_range(0..64);
                 f = (0..len).map(|_| rng.random()).collect();
