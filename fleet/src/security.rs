@@ -77,7 +77,7 @@ impl Members {
             );
             subjects.push(json!({ "id": format!("learner{i}"), "usernames": [l] }));
             policies.push(json!({
-                "rules": [own, "learners-ask", "learners-see-the-store"],
+                "rules": [own, "learners-ask", "learners-see-the-store", "learners-see-the-broker"],
                 "subjects": [format!("learner{i}")],
             }));
         }
@@ -97,6 +97,17 @@ impl Members {
             &["declare_subscriber"],
             &["egress"],
             vec![keys::all_dataset_records()],
+        );
+        // Likewise a learner's querier asks only a queryable it knows of: it sees the broker's
+        // and the teachers' repertoires (declaring one stays forbidden: egress only).
+        rule(
+            "learners-see-the-broker",
+            &["declare_queryable"],
+            &["egress"],
+            vec![
+                format!("{root}/broker/**"),
+                format!("{root}/teachers/*/repertoire"),
+            ],
         );
         rule(
             "teachers-serve",
