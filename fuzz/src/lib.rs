@@ -334,7 +334,7 @@ mod tests {
         std::panic::set_hook(Box::new(|_| {}));
         let f = run(&mut t, Duration::ZERO, 200, 1);
         std::panic::set_hook(prev);
-        assert_eq!(f.cases, 201);
+        assert_eq!(f.cases, 200, "the seed, then mutations up to 200 cases");
         assert_eq!(f.cases, f.refused + f.accepted + f.panics);
         assert!(f.panics > 0 && f.accepted > 0);
         assert_eq!(f.seeds_refused, 0);
