@@ -166,5 +166,8 @@ pub fn message_name(m: &Message) -> &'static str {
         Message::TeacherList(_) => "TeacherList",
         Message::Repertoire(_) => "Repertoire",
         Message::DatasetAck(_) => "DatasetAck",
+        Message::JointSamples(_) => "JointSamples",
+        Message::TableCommand(_) => "TableCommand",
+        Message::TableReport(_) => "TableReport",
     }
 }

@@ -84,6 +84,29 @@ pub fn all_dataset_queries() -> String {
     format!("{ROOT}/broker/datasets/*")
 }
 
+/// Where a physical robot's driver publishes its measured joints (JointSamples):
+/// `sgim/robots/ROBOT/joints`.
+pub fn robot_joints(robot: &str) -> Result<String, NameError> {
+    Ok(format!("{ROOT}/robots/{}/joints", check_name(robot)?))
+}
+
+/// A robot's table process's queryable (TableCommand; reply TableReport):
+/// `sgim/tables/ROBOT/command`.
+pub fn table_command(robot: &str) -> Result<String, NameError> {
+    Ok(format!("{ROOT}/tables/{}/command", check_name(robot)?))
+}
+
+/// Where a robot's table publishes each touch as it happens (TableReport):
+/// `sgim/tables/ROBOT/touches`.
+pub fn table_touches(robot: &str) -> Result<String, NameError> {
+    Ok(format!("{ROOT}/tables/{}/touches", check_name(robot)?))
+}
+
+/// Liveliness token of a robot's table process while it serves: `sgim/tables/ROBOT`.
+pub fn table_token(robot: &str) -> Result<String, NameError> {
+    Ok(format!("{ROOT}/tables/{}", check_name(robot)?))
+}
+
 /// The learner a key of the form `sgim/<middle>/LEARNER[/<suffix>]` names, if valid.
 pub fn learner_in<'a>(key: &'a str, middle: &str, suffix: &str) -> Option<&'a str> {
     let rest = key

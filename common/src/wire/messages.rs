@@ -28,6 +28,13 @@ pub enum Message {
     /// 8: the broker's acknowledgement of a learner's records: every record before `next_seq` is
     /// on disk.
     DatasetAck(DatasetAck),
+    /// 9: a robot's measured joint angles, in order (the physical robot's driver to its table).
+    JointSamples(JointSamples),
+    /// 10: a robot's driver to its table: reset, or a primitive has ended.
+    TableCommand(TableCommand),
+    /// 11: the table's state after a touch or a primitive (its reply to a TableCommand, and what
+    /// it publishes when a touch happens).
+    TableReport(TableReport),
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -184,7 +191,12 @@ impl Message {
         match self {
             Message::DemoRequest(r) => check_values("goal", r.space, &r.goal),
             Message::DemoReply(r) => r.validate(),
-            Message::Error(_) | Message::DatasetQuery(_) | Message::DatasetAck(_) => Ok(()),
+            Message::Error(_)
+            | Message::DatasetQuery(_)
+            | Message::DatasetAck(_)
+            | Message::TableCommand(_) => Ok(()),
+            Message::JointSamples(j) => j.validate(),
+            Message::TableReport(r) => r.validate(),
             Message::TeacherAnnouncement(a) => a.validate(),
             Message::TeacherList(l) => l.teachers.iter().try_for_each(|a| a.validate()),
             Message::Repertoire(r) => r.demos.iter().try_for_each(|d| d.validate()),
@@ -338,5 +350,125 @@ impl ProcedureRecordMsg {
             self.len as usize,
             o,
         )
+    }
+}
+
+/// Joint angles measured on a robot (radians, the URDF chain's order), numbered from 0 per
+/// primitive: `first` is the number of `joints[0]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JointSamples {
+    pub robot: String,
+    pub episode: u64,
+    pub primitive: u32,
+    pub first: u64,
+    pub joints: Vec<Vec<f64>>,
+}
+
+impl JointSamples {
+    pub fn validate(&self) -> Result<(), WireError> {
+        let n = self.joints.first().map_or(0, Vec::len);
+        if self.joints.iter().any(|q| q.len() != n || q.is_empty()) {
+            return Err(WireError::Invalid(
+                "joint samples of different or no joints".into(),
+            ));
+        }
+        if !self.joints.iter().flatten().all(|x| x.is_finite()) {
+            return Err(WireError::NotFinite("joint samples".into()));
+        }
+        Ok(())
+    }
+}
+
+/// What a robot's driver asks its table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum TableRequest {
+    /// 0: put the objects back, forget touches and sounds: episode `episode` starts.
+    Reset,
+    /// 1: primitive `primitive` has ended after `samples` joint samples (the table answers once
+    /// it has them all); `collision`: the driver did not run it, its plan collided.
+    EndPrimitive {
+        primitive: u32,
+        samples: u64,
+        collision: bool,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TableCommand {
+    pub request_id: u64,
+    pub robot: String,
+    pub episode: u64,
+    pub command: TableRequest,
+}
+
+/// The table after a primitive (or a reset: primitive u32::MAX, nothing touched): the step it
+/// makes, as [`crate::world::Step`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TableReport {
+    pub request_id: u64,
+    pub robot: String,
+    pub episode: u64,
+    pub primitive: u32,
+    pub touch: Option<[f64; 2]>,
+    pub effect: Option<crate::table::TouchEffect>,
+    pub cancelled: Option<crate::world::Cancel>,
+    /// Object centres (blue, green).
+    pub objects: Vec<[f64; 2]>,
+    /// Every outcome reached so far in the setup's spaces, in space order.
+    pub outcomes: Vec<(Space, Vec<f64>)>,
+}
+
+impl TableReport {
+    pub fn validate(&self) -> Result<(), WireError> {
+        let pts = self.touch.iter().chain(&self.objects).flatten();
+        if !pts.copied().all(f64::is_finite) {
+            return Err(WireError::NotFinite("table report".into()));
+        }
+        for (s, v) in &self.outcomes {
+            check_values("table outcome", *s, v)?;
+        }
+        Ok(())
+    }
+
+    /// The report of a step.
+    pub fn from_step(
+        request_id: u64,
+        robot: &str,
+        episode: u64,
+        primitive: u32,
+        step: &crate::world::Step,
+    ) -> TableReport {
+        TableReport {
+            request_id,
+            robot: robot.to_string(),
+            episode,
+            primitive,
+            touch: step.touch,
+            effect: step.effect,
+            cancelled: step.cancelled,
+            objects: step.objects.clone(),
+            outcomes: step
+                .outcomes
+                .iter()
+                .map(|(s, o)| (s, o.as_slice().to_vec()))
+                .collect(),
+        }
+    }
+
+    /// Back to a step (validated when decoded).
+    pub fn to_step(&self) -> crate::world::Step {
+        let mut o = Outcomes::default();
+        for (s, v) in &self.outcomes {
+            if v.len() == s.dims() {
+                o.set(*s, Some(Outcome::new(v)));
+            }
+        }
+        crate::world::Step {
+            touch: self.touch,
+            effect: self.effect,
+            cancelled: self.cancelled,
+            objects: self.objects.clone(),
+            outcomes: o,
+        }
     }
 }
