@@ -43,6 +43,10 @@ enum Command {
     Agent(commands::agent::Args),
     /// Starts every process of a fleet file on this machine and stops them at the end.
     Fleet(commands::fleet::Args),
+    /// The interactive table as its own process: touches from the arm's joints, over zenoh.
+    Table(commands::table::Args),
+    /// A simulated YuMi controller speaking ABB EGM on loopback UDP.
+    EgmSim(commands::egm_sim::Args),
 }
 
 fn main() -> ExitCode {
@@ -60,6 +64,8 @@ fn main() -> ExitCode {
         Command::Teacher(a) => commands::teacher::run(a),
         Command::Agent(a) => commands::agent::run(a),
         Command::Fleet(a) => commands::fleet::run(a),
+        Command::Table(a) => commands::table::run(a),
+        Command::EgmSim(a) => commands::egm_sim::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -2,6 +2,7 @@
 
 pub mod agent;
 pub mod broker;
+pub mod egm_sim;
 pub mod experiment;
 pub mod explore;
 pub mod fk;
@@ -11,6 +12,7 @@ pub mod progress;
 pub mod record;
 pub mod report;
 pub mod run;
+pub mod table;
 pub mod teacher;
 pub mod teachers;
 pub mod world;
