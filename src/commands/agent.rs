@@ -59,6 +59,10 @@ pub struct Args {
     no_record: bool,
     #[arg(long, default_value_t = agents::record::DEFAULT_TRACE_EVERY)]
     trace_every: usize,
+    /// Runs the actions on a YuMi through ABB EGM with this file's settings
+    /// (configs/egm/physical.toml; docs/physical-robot.md) instead of the setup's driver.
+    #[arg(long)]
+    egm: Option<PathBuf>,
     /// Writes OUT/checkpoint.bin every C iterations and when stopped by SIGINT/SIGTERM; 0: never.
     #[arg(long, default_value_t = 5000)]
     checkpoint_every: usize,
@@ -98,12 +102,16 @@ pub fn run(a: Args) -> Result<()> {
         out: a.out,
     };
     net::ready("agent", serde_json::json!({ "name": spec.name }))?;
+    let driver = a
+        .egm
+        .map(|f| physical::egm_driver::factory(&f, &spec.setup, &session))
+        .transpose()?;
     let checkpoints = fleet::agent::AgentCheckpoints {
         every: a.checkpoint_every,
         resume: a.resume,
     };
     let mut summary =
-        fleet::agent::run_agent_checkpointed(&session, &spec, None, &stop, &checkpoints)?;
+        fleet::agent::run_agent_checkpointed(&session, &spec, driver, &stop, &checkpoints)?;
     summary["peak_rss_mb"] = serde_json::json!(super::progress::peak_rss_mb());
     agents::run::write_summary(&spec.out, &summary)?;
     super::print_json(&summary)
