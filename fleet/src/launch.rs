@@ -27,8 +27,29 @@ pub struct FleetFile {
     pub broker: BrokerSection,
     #[serde(default)]
     pub teachers: Vec<TeacherSection>,
+    /// Other processes started after the teachers and before the agents (the physical robot's
+    /// controller simulator and table).
+    #[serde(default)]
+    pub services: Vec<ServiceSection>,
     pub agents: Vec<AgentSection>,
 }
+
+/// A process of a kind of [`SERVICE_KINDS`]: `egm-sim` (`sgim egm-sim --config FILE`) or
+/// `table` (`sgim table --config FILE --setup SETUP`, a client of the broker).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServiceSection {
+    pub name: String,
+    pub kind: String,
+    /// egm-sim: its controller file (configs/egm/sim.toml); table: the robot's EGM file
+    /// (configs/egm/physical.toml).
+    pub config: PathBuf,
+    /// table: the setup whose table and arm it is.
+    pub setup: Option<PathBuf>,
+}
+
+/// The kinds of `[[services]]`.
+pub const SERVICE_KINDS: &[&str] = &["egm-sim", "table"];
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -95,6 +116,9 @@ pub struct AgentSection {
     /// Agents that must have finished before this one starts (SGIM-TL from their datasets).
     #[serde(default)]
     pub after: Vec<String>,
+    /// Runs its actions on a YuMi through ABB EGM with this file's settings (`sgim agent
+    /// --egm`), instead of the setup's driver.
+    pub egm: Option<PathBuf>,
 }
 
 fn yes() -> bool {
@@ -135,12 +159,42 @@ impl FleetFile {
         }
         for a in &mut f.agents {
             rebase(&mut a.setup);
+            if let Some(e) = a.egm.as_mut() {
+                rebase(e);
+            }
+        }
+        for (i, v) in f.services.iter_mut().enumerate() {
+            rebase(&mut v.config);
+            if let Some(s) = v.setup.as_mut() {
+                rebase(s);
+            }
+            if !SERVICE_KINDS.contains(&v.kind.as_str()) {
+                return Err(bad(format!(
+                    "services[{i}].kind: `{}` is not one of {}",
+                    v.kind,
+                    SERVICE_KINDS.join(", ")
+                )));
+            }
+            if v.kind == "table" && v.setup.is_none() {
+                return Err(bad(format!("services[{i}].setup: a table needs its setup")));
+            }
+            for (field, p) in [("config", Some(&v.config)), ("setup", v.setup.as_ref())] {
+                if let Some(p) = p.filter(|p| !p.is_file()) {
+                    return Err(bad(format!("services[{i}].{field}: no file {}", p.display())));
+                }
+            }
+        }
+        for (i, a) in f.agents.iter().enumerate() {
+            if let Some(p) = a.egm.as_ref().filter(|p| !p.is_file()) {
+                return Err(bad(format!("agents[{i}].egm: no file {}", p.display())));
+            }
         }
         let mut names: Vec<&str> = vec!["broker", "logs"];
         for (i, n) in f
             .teachers
             .iter()
             .map(|t| ("teachers", &t.name))
+            .chain(f.services.iter().map(|v| ("services", &v.name)))
             .chain(f.agents.iter().map(|a| ("agents", &a.name)))
             .enumerate()
         {
@@ -383,6 +437,17 @@ pub fn run_fleet(
         }
         wait_registered(file, &endpoint, &expected, ready_limit)?;
 
+        for v in &file.services {
+            let mut args = vec![v.kind.clone(), "--config".into(), path(&v.config)];
+            if let Some(s) = &v.setup {
+                args.extend(["--setup".into(), path(s)]);
+            }
+            // The controller simulator speaks UDP only; the others are clients of the broker.
+            let args = if v.kind == "egm-sim" { args } else { client(args) };
+            services.push(spawn(exe, &v.name, &args, &logs)?);
+            wait_ready(services.last_mut().expect("pushed"), ready_limit, &logs)?;
+        }
+
         let mut agent_codes: BTreeMap<String, Value> = BTreeMap::new();
         let mut waiting: Vec<&AgentSection> = file.agents.iter().collect();
         let mut running: Vec<Proc> = Vec::new();
@@ -483,6 +548,7 @@ fn agent_args(a: &AgentSection, o: &Overrides, out: &Path) -> Vec<String> {
         }
     };
     opt("--transfer-from", a.transfer_from.clone());
+    opt("--egm", a.egm.as_ref().map(|p| p.display().to_string()));
     opt(
         "--live-transfer-cost",
         a.live_transfer_cost.map(|c| c.to_string()),

@@ -653,11 +653,24 @@ impl EgmDriver {
         })
     }
 
+    /// A fresh start after whatever the last action did: feedback queued meanwhile is dropped,
+    /// and the reference becomes the measured pose (an aborted action left the arm holding
+    /// wherever it was).
+    fn resync(&mut self) -> Result<(), Abort> {
+        let _ = self.peer.purge_recv_queue();
+        let fb = self.feedback(self.cfg.watchdog(), false)?;
+        self.last_ref = fb.q.clone();
+        self.last_ref_seqno = fb.seqno;
+        let hold = fb.q.clone();
+        self.send(&fb, &hold)
+    }
+
     fn run_action(
         &mut self,
         action: &Action,
         rng: &mut dyn RngCore,
     ) -> Result<Episode, DriverError> {
+        self.resync().map_err(|e| e.at(0))?;
         self.reset_arm().map_err(|e| e.at(0))?;
         let reset = self.ask_table(TableRequest::Reset).map_err(|e| e.at(0))?;
         let mut objects = reset.objects;
