@@ -3,7 +3,6 @@
 //! wall time of one primitive through EGM against the same primitive in the pure simulator.
 //! Prints its figures; asserts nothing. `cargo bench -p physical --bench egm`
 
-use common::embodiment::Embodiment;
 use common::{Action, RobotDriver, Setup};
 use physical::config::{EgmConfig, SimConfig};
 use rand::{Rng, SeedableRng};
