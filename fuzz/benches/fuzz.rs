@@ -449,7 +449,7 @@ fn main() {
     let _ = std::fs::remove_dir_all(&scratch);
     std::fs::create_dir_all(&scratch).unwrap();
     // Panics are caught and counted; their messages would flood the output.
-    std::panic::set_hook(Box::new(|_| {}));
+    fuzz::quiet_panics();
     let mut all: Vec<Figures> = Vec::new();
     for (i, mut t) in targets(&scratch).into_iter().enumerate() {
         if !only.is_empty() && !only.iter().any(|o| t.name.contains(o.as_str())) {

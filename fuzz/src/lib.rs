@@ -208,6 +208,19 @@ impl Mutator {
     }
 }
 
+static LAST_PANIC: std::sync::Mutex<Option<String>> = std::sync::Mutex::new(None);
+
+/// Silences panic messages (they are counted) but keeps the last one's location for the table.
+pub fn quiet_panics() {
+    std::panic::set_hook(Box::new(|info| {
+        let at = info
+            .location()
+            .map(|l| format!("{}:{}", l.file(), l.line()))
+            .unwrap_or_default();
+        *LAST_PANIC.lock().unwrap_or_else(|p| p.into_inner()) = Some(at);
+    }));
+}
+
 enum Input {
     Bytes(Vec<u8>),
     Size(usize),
@@ -252,7 +265,12 @@ pub fn run(target: &mut Target, budget: Duration, min_cases: u64, seed: u64) -> 
                         .cloned()
                         .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
                         .unwrap_or_default();
-                    f.first_panic = Some(format!("{msg} (input of {len} bytes)"));
+                    let at = LAST_PANIC
+                        .lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .clone()
+                        .unwrap_or_default();
+                    f.first_panic = Some(format!("{msg} at {at} (input of {len} bytes)"));
                 }
                 false
             }
