@@ -1,7 +1,6 @@
 //! The table process's rules are the world's: fed the world's own joint trajectory, the
 //! kinematic table makes the world's steps (to rounding); and its reports cross the wire unchanged.
 
-use common::embodiment::Embodiment;
 use common::wire::{self, JointSamples, Message, TableReport};
 use common::{Action, Setup};
 use physical::table_process::{KinematicTable, TableSource};
