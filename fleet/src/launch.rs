@@ -180,7 +180,10 @@ impl FleetFile {
             }
             for (field, p) in [("config", Some(&v.config)), ("setup", v.setup.as_ref())] {
                 if let Some(p) = p.filter(|p| !p.is_file()) {
-                    return Err(bad(format!("services[{i}].{field}: no file {}", p.display())));
+                    return Err(bad(format!(
+                        "services[{i}].{field}: no file {}",
+                        p.display()
+                    )));
                 }
             }
         }
@@ -443,7 +446,11 @@ pub fn run_fleet(
                 args.extend(["--setup".into(), path(s)]);
             }
             // The controller simulator speaks UDP only; the others are clients of the broker.
-            let args = if v.kind == "egm-sim" { args } else { client(args) };
+            let args = if v.kind == "egm-sim" {
+                args
+            } else {
+                client(args)
+            };
             services.push(spawn(exe, &v.name, &args, &logs)?);
             wait_ready(services.last_mut().expect("pushed"), ready_limit, &logs)?;
         }
