@@ -145,8 +145,35 @@ pub fn read(
                 message: format!("cannot read: {e}"),
             }
         })?;
+    // The mcap crate can panic on some corrupt files (an index out of range, found by the fuzz
+    // job): such a file is refused like any other corrupt one.
+    guarded(path, || parse(path, setup_name, world, &bytes))
+        .unwrap_or_else(|message| Err(mcap_err(path, message)))
+}
+
+/// Runs an MCAP parse, turning a panic inside the mcap crate into an error message.
+pub fn guarded<T>(path: &Path, parse: impl FnOnce() -> T) -> Result<T, String> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(parse)).map_err(|p| {
+        let why = p
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| p.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown".into());
+        format!(
+            "corrupt file: the MCAP reader failed on {} ({why})",
+            path.display()
+        )
+    })
+}
+
+fn parse(
+    path: &Path,
+    setup_name: &str,
+    world: &World,
+    bytes: &[u8],
+) -> Result<Vec<TransferRecord>, TransferError> {
     // A first pass over the records, chunks unopened: only uncompressed chunks are read.
-    for rec in mcap::read::LinearReader::new(&bytes).map_err(|e| mcap_err(path, e))? {
+    for rec in mcap::read::LinearReader::new(bytes).map_err(|e| mcap_err(path, e))? {
         if let mcap::records::Record::Chunk { header, .. } = rec.map_err(|e| mcap_err(path, e))? {
             if !header.compression.is_empty() {
                 return Err(mcap_err(
@@ -159,7 +186,7 @@ pub fn read(
             }
         }
     }
-    let stream = mcap::MessageStream::new(&bytes).map_err(|e| mcap_err(path, e))?;
+    let stream = mcap::MessageStream::new(bytes).map_err(|e| mcap_err(path, e))?;
     let mut out = Vec::new();
     let mut checked_channel = false;
     for (index, m) in stream.enumerate() {

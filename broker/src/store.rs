@@ -301,9 +301,52 @@ fn sync_dir(dir: &Path) -> Result<(), StoreError> {
 pub fn read_dataset(path: &Path) -> Result<(String, String, Vec<ProcedureRecordMsg>), StoreError> {
     let bytes = common::config::read_limited(path, common::config::MAX_DATASET_BYTES)
         .map_err(|e| file_err(path, format!("cannot read: {e}")))?;
+    let mut learner = None;
+    let mut setup = String::new();
+    let mut records = Vec::new();
+    // The mcap crate can panic on some corrupt files (found by the fuzz job): the records read
+    // before are kept, like those before a tear.
+    let parsed = agents::transfer::guarded(path, || {
+        read_records(path, &bytes, &mut learner, &mut setup, &mut records)
+    });
+    match parsed {
+        Ok(r) => r?,
+        Err(why) => tracing::warn!(
+            "{}: {why} after {} records: keeping those",
+            path.display(),
+            records.len()
+        ),
+    }
+    let learner = match learner {
+        Some(l) => l,
+        None => path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+    };
+    common::wire::keys::check_name(&learner).map_err(|e| file_err(path, e))?;
+    // Validated like a message from the network.
+    common::wire::Message::ProcedureRecords(ProcedureRecords {
+        learner: learner.clone(),
+        setup: setup.clone(),
+        records: records.clone(),
+    })
+    .validate()
+    .map_err(|e| file_err(path, e))?;
+    Ok((learner, setup, records))
+}
+
+/// The records of a dataset file's bytes into `records`, up to a tear.
+fn read_records(
+    path: &Path,
+    bytes: &[u8],
+    learner: &mut Option<String>,
+    setup: &mut String,
+    records: &mut Vec<ProcedureRecordMsg>,
+) -> Result<(), StoreError> {
     // Chunks unopened first: the store writes uncompressed ones, and mcap 0.26 may abort on a
     // corrupt compressed chunk. A tear ends the pass (the records before it are kept below).
-    if let Ok(reader) = mcap::read::LinearReader::new(&bytes) {
+    if let Ok(reader) = mcap::read::LinearReader::new(bytes) {
         for rec in reader {
             match rec {
                 Ok(mcap::records::Record::Chunk { header, .. })
@@ -322,10 +365,7 @@ pub fn read_dataset(path: &Path) -> Result<(String, String, Vec<ProcedureRecordM
             }
         }
     }
-    let mut learner = None;
-    let mut setup = String::new();
-    let mut records = Vec::new();
-    let stream = mcap::MessageStream::new(&bytes).map_err(|e| file_err(path, e))?;
+    let stream = mcap::MessageStream::new(bytes).map_err(|e| file_err(path, e))?;
     for m in stream {
         let m = match m {
             Ok(m) => m,
@@ -346,28 +386,12 @@ pub fn read_dataset(path: &Path) -> Result<(String, String, Vec<ProcedureRecordM
             if meta.get("format").map(String::as_str) != Some(FORMAT) {
                 return Err(file_err(path, format!("not a {FORMAT} file")));
             }
-            learner = meta.get("learner").cloned();
-            setup = meta.get("setup").cloned().unwrap_or_default();
+            *learner = meta.get("learner").cloned();
+            *setup = meta.get("setup").cloned().unwrap_or_default();
         }
         let r: ProcedureRecordMsg = serde_json::from_slice(&m.data)
             .map_err(|e| file_err(path, format!("record {}: {e}", records.len())))?;
         records.push(r);
     }
-    let learner = match learner {
-        Some(l) => l,
-        None => path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default(),
-    };
-    common::wire::keys::check_name(&learner).map_err(|e| file_err(path, e))?;
-    // Validated like a message from the network.
-    common::wire::Message::ProcedureRecords(ProcedureRecords {
-        learner: learner.clone(),
-        setup: setup.clone(),
-        records: records.clone(),
-    })
-    .validate()
-    .map_err(|e| file_err(path, e))?;
-    Ok((learner, setup, records))
+    Ok(())
 }
