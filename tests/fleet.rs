@@ -8,8 +8,6 @@ use common::wire::{
     self, keys, DemoRequest, ErrorCode, Message, ProcedureRecordMsg, ProcedureRecords,
 };
 use common::Space;
-use serde_json::Value;
-use std::path::Path;
 use std::time::{Duration, Instant};
 use support::fleet::*;
 use support::procs::{endpoint, free_port, Proc};
