@@ -1,9 +1,9 @@
 //! `sgim record`: one action of a setup, executed from the reset state, recorded as MCAP with its
 //! 3D replay (YuMi setups), for Foxglove.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use common::action::ActionFile;
-use common::{Action, Setup};
+use common::Setup;
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -25,12 +25,7 @@ pub struct Args {
 
 pub fn run(a: Args) -> Result<()> {
     let setup = Setup::load(&a.setup)?;
-    let text = std::fs::read_to_string(&a.action)
-        .with_context(|| format!("{}: cannot read", a.action.display()))?;
-    let file: ActionFile = serde_json::from_str(&text)
-        .with_context(|| format!("{}: not an action file", a.action.display()))?;
-    let action = Action::from_primitives(setup.world().primitive_dim(), &file.primitives)
-        .with_context(|| format!("{}: bad action", a.action.display()))?;
+    let action = ActionFile::load(&a.action, setup.world().primitive_dim())?;
     let (episode, summary) = agents::record::record_action(&a.out, &setup, &action, a.seed)?;
     super::print_json(&json!({
         "file": summary.path,

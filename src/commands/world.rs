@@ -1,6 +1,6 @@
-use anyhow::{Context, Result};
+use anyhow::Result;
 use common::action::ActionFile;
-use common::{Action, Setup};
+use common::Setup;
 use serde_json::{json, Map, Value};
 use std::path::PathBuf;
 
@@ -19,13 +19,8 @@ pub struct Args {
 
 pub fn run(a: Args) -> Result<()> {
     let setup = Setup::load(&a.setup)?;
-    let text = std::fs::read_to_string(&a.action)
-        .with_context(|| format!("{}: cannot read", a.action.display()))?;
-    let file: ActionFile = serde_json::from_str(&text)
-        .with_context(|| format!("{}: not an action file", a.action.display()))?;
     let world = setup.world();
-    let action = Action::from_primitives(world.primitive_dim(), &file.primitives)
-        .with_context(|| format!("{}: bad action", a.action.display()))?;
+    let action = ActionFile::load(&a.action, world.primitive_dim())?;
     let mut rng = common::seeded_rng(a.seed);
     let episode = world.execute(&action, &mut rng)?;
     let steps: Vec<Value> = episode
