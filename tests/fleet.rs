@@ -19,30 +19,22 @@ fn the_local_fleet_learns_and_transfers_end_to_end() {
     let dir = Scratch::new("fleet-local");
     let out = dir.path("out");
     let ep = endpoint(free_port());
-    let r = support::sgim(&[
-        "fleet",
-        "configs/fleet/local.toml",
-        "--out",
-        &out,
-        "--iterations",
-        "300",
-        "--endpoint",
-        &ep,
-        "--evaluate-every",
-        "100",
-    ]);
-    let logs = |n: &str| {
-        std::fs::read_to_string(dir.0.join("out/logs").join(format!("{n}.log"))).unwrap_or_default()
-    };
-    assert!(
-        r.status.success(),
-        "stderr: {}\nbroker: {}\nright: {}\nleft: {}",
-        String::from_utf8_lossy(&r.stderr),
-        logs("broker"),
-        logs("right"),
-        logs("left")
+    let out = run_fleet(
+        &dir,
+        &[
+            "fleet",
+            "configs/fleet/local.toml",
+            "--out",
+            &out,
+            "--iterations",
+            "300",
+            "--endpoint",
+            &ep,
+            "--evaluate-every",
+            "100",
+        ],
+        &["broker", "right", "left"],
     );
-    let out = dir.0.join("out");
     let right = json(&out.join("right/summary.json"));
     let left = json(&out.join("left/summary.json"));
     let broker = json(&out.join("broker/summary.json"));

@@ -221,27 +221,23 @@ fn the_physical_fleet_learns_end_to_end_through_egm() {
     let out = dir.path("out");
     let ep = endpoint(free_port());
     let started = Instant::now();
-    let r = support::sgim(&[
-        "fleet",
-        &file,
-        "--out",
-        &out,
-        "--endpoint",
-        &ep,
-        "--evaluate-every",
-        "100",
-    ]);
-    let logs = |n: &str| {
-        std::fs::read_to_string(dir.0.join("out/logs").join(format!("{n}.log"))).unwrap_or_default()
-    };
-    assert!(
-        r.status.success(),
-        "stderr: {}\nagent: {}\ntable: {}\negm-sim: {}",
-        String::from_utf8_lossy(&r.stderr),
-        logs("physical"),
-        logs("table"),
-        logs("egm-sim")
+    let out = support::fleet::run_fleet(
+        &dir,
+        &[
+            "fleet",
+            &file,
+            "--out",
+            &out,
+            "--endpoint",
+            &ep,
+            "--evaluate-every",
+            "100",
+        ],
+        &["physical", "table", "egm-sim"],
     );
+    let logs = |n: &str| {
+        std::fs::read_to_string(out.join("logs").join(format!("{n}.log"))).unwrap_or_default()
+    };
     let summary: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(dir.0.join("out/physical/summary.json")).unwrap(),
     )

@@ -122,3 +122,24 @@ pub fn long_agent(dir: &Scratch, ep: &str) -> Proc {
     a.wait_ready(READY);
     a
 }
+
+/// Runs `sgim fleet ARGS` (its `--out` folder being `dir/out`) and asserts it succeeded, showing
+/// the logs of `processes` otherwise. Returns the output folder.
+pub fn run_fleet(dir: &Scratch, args: &[&str], processes: &[&str]) -> std::path::PathBuf {
+    let r = super::sgim(args);
+    let out = dir.0.join("out");
+    let logs: Vec<String> = processes
+        .iter()
+        .map(|n| {
+            let log = std::fs::read_to_string(out.join("logs").join(format!("{n}.log")));
+            format!("{n}: {}", log.unwrap_or_default())
+        })
+        .collect();
+    assert!(
+        r.status.success(),
+        "stderr: {}\n{}",
+        String::from_utf8_lossy(&r.stderr),
+        logs.join("\n")
+    );
+    out
+}
