@@ -550,13 +550,10 @@ pub fn run_into_folder_resumable(
     let resumed_from = resume.as_ref().map(|c| c.done);
     let ((out, stats), record) = match record {
         Some(config) if config.enabled => {
-            let mut recorder = Recorder::create(
-                &dir.join(record_file(resumed_from)),
-                ctx.setup.world(),
-                &record_meta(ctx, spec),
-                config,
-            )?;
-            let r = run_resumable(
+            let file = dir.join(record_file(resumed_from));
+            let mut recorder =
+                Recorder::create(&file, ctx.setup.world(), &record_meta(ctx, spec), config)?;
+            let r = match run_resumable(
                 ctx,
                 spec,
                 transfer,
@@ -564,7 +561,21 @@ pub fn run_into_folder_resumable(
                 Some(&mut recorder),
                 checkpoints,
                 resume,
-            )?;
+            ) {
+                Ok(r) => r,
+                // A checkpoint refused before the first iteration: no record part of a run
+                // that never went on is left in the folder.
+                Err(
+                    e @ RunError::Checkpoint(
+                        CheckpointError::OtherRun { .. } | CheckpointError::Unfit(_),
+                    ),
+                ) => {
+                    drop(recorder);
+                    let _ = std::fs::remove_file(&file);
+                    return Err(e);
+                }
+                Err(e) => return Err(e),
+            };
             (r, Some(recorder.finish()?))
         }
         _ => (
