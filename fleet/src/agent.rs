@@ -120,6 +120,16 @@ pub enum AgentError {
     Run(#[from] run::RunError),
     #[error("{0}")]
     Spec(String),
+    /// `--resume DIR` and DIR's checkpoint cannot be read (none, truncated, corrupt...).
+    #[error(
+        "resuming from {} (a run that completes removes its checkpoint)",
+        dir.display()
+    )]
+    Resume {
+        dir: PathBuf,
+        #[source]
+        source: agents::checkpoint::CheckpointError,
+    },
 }
 
 /// Runs the agent to its last iteration, or until `stop` is set (SIGINT/SIGTERM): the outputs
@@ -154,8 +164,12 @@ pub fn run_agent_checkpointed(
 ) -> Result<Value, AgentError> {
     let resume = match &checkpoints.resume {
         Some(dir) => Some(
-            agents::checkpoint::read(&agents::checkpoint::path_in(dir))
-                .map_err(run::RunError::from)?,
+            agents::checkpoint::read(&agents::checkpoint::path_in(dir)).map_err(|source| {
+                AgentError::Resume {
+                    dir: dir.clone(),
+                    source,
+                }
+            })?,
         ),
         None => None,
     };
