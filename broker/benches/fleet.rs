@@ -2,11 +2,16 @@
 //! distribution or a side-by-side ratio). Broker, teachers and learner run in this process, each
 //! with its own zenoh session, talking over TCP on 127.0.0.1 (multicast scouting off).
 //!
-//! `cargo bench -p broker --bench fleet` (about 2 minutes). Figures:
-//! 1. a demonstration request through the broker: median, p99, max over 5,000 (and straight to
-//!    the teacher, for comparison);
+//! `cargo bench -p broker --bench fleet` (about 3 minutes). Figures:
+//! 1. a demonstration request through the broker: median, mean, p99, max over 5,000 back to back
+//!    and over 1,000 one per 2 ms (a learner's rate: the threads asleep between requests); and
+//!    straight to the teacher, for comparison, interleaved with them;
 //! 2. the batch transfer of a 25,000-iteration dataset: records per second;
-//! 3. a learner in the fleet against the same learner in one process, same seed, side by side.
+//! 3. a learner in the fleet against the same learner in one process, same seed, alternated
+//!    over 5 rounds (`SGIM_BENCH_ROUNDS`), with the time the fleet agent spent waiting.
+//!
+//! `SGIM_BENCH_ZENOH_DIR=DIR` takes the zenoh files from DIR instead of configs/zenoh (to compare
+//! transport settings), `SGIM_BENCH_ONLY_REQUESTS=1` stops after figure 1.
 
 use agents::algorithm::AlgorithmConfig;
 use agents::run::{self, RunContext, RunSpec};
@@ -28,9 +33,17 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
+/// The zenoh configs' folder: configs/zenoh, or `SGIM_BENCH_ZENOH_DIR` (to compare transport
+/// settings side by side without editing the shipped files).
+fn zenoh_dir() -> PathBuf {
+    std::env::var_os("SGIM_BENCH_ZENOH_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("configs/zenoh"))
+}
+
 fn open(file: &str, listen: Vec<String>, connect: Vec<String>) -> zenoh::Session {
     fleet::session::open(
-        &root().join("configs/zenoh").join(file),
+        &zenoh_dir().join(file),
         &Endpoints {
             listen,
             connect,
@@ -82,15 +95,22 @@ fn main() {
         std::thread::sleep(Duration::from_millis(10));
     }
 
-    // 1. Demonstration requests.
+    // 1. Demonstration requests, both ways interleaved (one request each in turn, so that the
+    // machine's load weighs on both alike).
     let mut rng = common::seeded_rng(7);
     let world = setup.world();
-    for (label, via_broker) in [
+    let ways = [
         ("through the broker", true),
         ("straight to the teacher", false),
+    ];
+    // Back to back (the threads stay awake), then as a learner asks: one request per 2 ms of
+    // work in between (about an SGIM-PB learner's rate), so that each finds the threads asleep.
+    for (n, gap, how) in [
+        (5500u64, Duration::ZERO, "back to back"),
+        (1100, Duration::from_millis(2), "one per 2 ms"),
     ] {
-        let mut lat = Vec::new();
-        for i in 0..5500u64 {
+        let mut lat = vec![Vec::new(); ways.len()];
+        for i in 0..n {
             let (name, space) = if i % 2 == 0 {
                 ("ProceduralTeacher3", Space::Omega3)
             } else {
@@ -101,37 +121,51 @@ fn main() {
                 .map(|d| rng.random_range(b.low[d]..=b.high[d]))
                 .collect();
             let fleet_name = format!("{}.{name}", setup.name);
-            let m = Message::DemoRequest(DemoRequest {
-                request_id: i,
-                learner: "bench".into(),
-                space,
-                goal,
-                kind: None,
-                teacher: Some(fleet_name.clone()),
-            });
-            let key = if via_broker {
-                keys::broker_demo()
-            } else {
-                keys::teacher_demo(&fleet_name).unwrap()
-            };
-            let t = Instant::now();
-            let r = fleet::exchange::ask(&learner, &key, &m, Duration::from_millis(200)).unwrap();
-            let us = t.elapsed().as_secs_f64() * 1e6;
-            assert!(matches!(r, Message::DemoReply(_)), "{r:?}");
-            if i >= 500 {
-                lat.push(us); // the first 500 warm up
+            for (w, (_, via_broker)) in ways.iter().enumerate() {
+                let m = Message::DemoRequest(DemoRequest {
+                    request_id: i,
+                    learner: "bench".into(),
+                    space,
+                    goal: goal.clone(),
+                    kind: None,
+                    teacher: Some(fleet_name.clone()),
+                });
+                let key = if *via_broker {
+                    keys::broker_demo()
+                } else {
+                    keys::teacher_demo(&fleet_name).unwrap()
+                };
+                let busy = Instant::now();
+                while busy.elapsed() < gap {
+                    std::hint::spin_loop();
+                }
+                let t = Instant::now();
+                let r =
+                    fleet::exchange::ask(&learner, &key, &m, Duration::from_millis(200)).unwrap();
+                let us = t.elapsed().as_secs_f64() * 1e6;
+                assert!(matches!(r, Message::DemoReply(_)), "{r:?}");
+                if i >= n / 11 {
+                    lat[w].push(us); // the first eleventh warms up
+                }
             }
         }
-        lat.sort_by(f64::total_cmp);
-        println!(
-            "demo request {label}: n {} median {:.0} us, p99 {:.0} us, max {:.0} us",
-            lat.len(),
-            percentile(&lat, 0.5),
-            percentile(&lat, 0.99),
-            lat[lat.len() - 1]
-        );
+        for ((label, ..), lat) in ways.iter().zip(&mut lat) {
+            lat.sort_by(f64::total_cmp);
+            println!(
+                "demo request {label}, {how}: n {} median {:.0} us, mean {:.0} us, \
+                 p99 {:.0} us, max {:.0} us",
+                lat.len(),
+                percentile(lat, 0.5),
+                lat.iter().sum::<f64>() / lat.len() as f64,
+                percentile(lat, 0.99),
+                lat[lat.len() - 1]
+            );
+        }
     }
 
+    if std::env::var_os("SGIM_BENCH_ONLY_REQUESTS").is_some() {
+        return;
+    }
     // 2. The batch transfer of a 25,000-iteration dataset.
     let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
     let ctx = RunContext {
@@ -191,7 +225,11 @@ fn main() {
     let stop = AtomicBool::new(false);
     let mut single = Vec::new();
     let mut fleet = Vec::new();
-    for round in 0..3 {
+    let rounds: usize = std::env::var("SGIM_BENCH_ROUNDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(5);
+    for round in 0..rounds {
         let o = run::run(&ctx, &spec(iterations), None, &mut |_| {}).unwrap();
         single.push(o.wall_seconds);
         let agent = AgentSpec {
@@ -216,25 +254,43 @@ fn main() {
             out: scratch.join(format!("agent{round}")),
         };
         let s = fleet::agent::run_agent(&learner, &agent, &stop).unwrap();
-        assert_eq!(s["fleet"]["requests"]["failed"], 0);
+        let requests = &s["fleet"]["requests"];
+        assert_eq!(requests["failed"], 0);
+        let n = requests["requests"].as_u64().unwrap_or(0).max(1);
+        println!(
+            "  fleet round {round}: {n} requests, mean {:.0} us, max {} us, {:.3} s waiting in all",
+            requests["total_us"].as_f64().unwrap_or(0.0) / n as f64,
+            requests["max_us"],
+            requests["total_us"].as_f64().unwrap_or(0.0) / 1e6
+        );
         assert_eq!(
             s["final_error"]["all"].as_f64().unwrap(),
             o.evaluations.last().unwrap().1.all,
             "the fleet agent learns what the one-process learner learns"
         );
         fleet.push(s["wall_seconds"].as_f64().unwrap());
+        println!(
+            "  round {round}: one process {:.3} s, fleet agent {:.3} s",
+            single[round], fleet[round]
+        );
     }
-    let per_it = |v: &[f64]| {
+    let median = |v: &[f64]| {
         let mut v = v.to_vec();
         v.sort_by(f64::total_cmp);
-        v[1] / iterations as f64 * 1e6
+        v[v.len() / 2]
     };
+    let per_it = |v: &[f64]| median(v) / iterations as f64 * 1e6;
+    // Each round's fleet run against the one-process run just before it: the pairs share the
+    // machine's load of the moment.
+    let paired: Vec<f64> = fleet.iter().zip(&single).map(|(f, s)| f / s).collect();
     println!(
-        "SGIM-PB, {iterations} iterations, seed 1, median of 3 alternated: one process {:.1} us/iteration, \
-         fleet agent {:.1} us/iteration: ratio {:.3}",
+        "SGIM-PB, {iterations} iterations, seed 1, {rounds} rounds alternated: one process {:.1} us/iteration, \
+         fleet agent {:.1} us/iteration (medians): ratio {:.3}; paired ratios {:?}, median {:.3}",
         per_it(&single),
         per_it(&fleet),
-        per_it(&fleet) / per_it(&single)
+        per_it(&fleet) / per_it(&single),
+        paired.iter().map(|r| (r * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+        median(&paired)
     );
     drop(broker);
     let _ = std::fs::remove_dir_all(&scratch);
