@@ -24,6 +24,7 @@ fn open_as(ep: &str, creds: &str, user: Option<&str>) -> Result<zenoh::Session, 
                 credentials: creds.into(),
                 user: u.into(),
             }),
+            tls: None,
         },
     )
     .map_err(|e| e.to_string())

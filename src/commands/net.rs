@@ -28,6 +28,42 @@ pub struct NetArgs {
     /// which it builds the router's access control.
     #[arg(long)]
     pub members: Option<PathBuf>,
+    /// TLS (boxed: it keeps the commands' arguments small).
+    #[command(flatten)]
+    pub tls: Box<TlsArgs>,
+}
+
+/// TLS on the fleet's `tls/HOST:PORT` links (docs/fleet.md, "Security").
+#[derive(clap::Args, Clone)]
+pub struct TlsArgs {
+    /// TLS (tls/HOST:PORT endpoints): the CA certificate (PEM) this process trusts; the broker
+    /// with --tls-mutual checks its clients' certificates against it.
+    #[arg(long)]
+    pub tls_ca: Option<PathBuf>,
+    /// TLS: this process's certificate (PEM): the broker's on its tls/ listen endpoints; a
+    /// member's with --tls-mutual.
+    #[arg(long, requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    /// TLS: the private key (PEM) of --tls-cert.
+    #[arg(long, requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+    /// Mutual TLS: the broker accepts only clients with a certificate signed by --tls-ca; a
+    /// member presents its --tls-cert. Every process of the fleet takes it.
+    #[arg(long)]
+    pub tls_mutual: bool,
+}
+
+impl TlsArgs {
+    fn tls(&self) -> Option<fleet::session::Tls> {
+        (self.tls_ca.is_some() || self.tls_cert.is_some() || self.tls_mutual).then(|| {
+            fleet::session::Tls {
+                ca: self.tls_ca.clone(),
+                cert: self.tls_cert.clone(),
+                key: self.tls_key.clone(),
+                mutual: self.tls_mutual,
+            }
+        })
+    }
 }
 
 impl NetArgs {
@@ -55,6 +91,7 @@ impl NetArgs {
             listen: self.listen.clone(),
             connect: self.connect.clone(),
             security,
+            tls: self.tls.tls(),
         };
         fleet::session::open(&file, &endpoints)
             .with_context(|| format!("opening the zenoh session of {}", file.display()))

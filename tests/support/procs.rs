@@ -32,11 +32,16 @@ pub struct Proc {
 impl Proc {
     /// Starts `sgim ARGS` from the repository root, stderr into `dir/NAME.log`.
     pub fn start(name: &str, dir: &Path, args: &[&str]) -> Proc {
+        Proc::start_logging(name, dir, args, "warn,zenoh=error,fleet=info,broker=info")
+    }
+
+    /// [`Proc::start`] with its own `RUST_LOG`.
+    pub fn start_logging(name: &str, dir: &Path, args: &[&str], rust_log: &str) -> Proc {
         let log = dir.join(format!("{name}.log"));
         let child = Command::new(env!("CARGO_BIN_EXE_sgim"))
             .args(args)
             .current_dir(super::root())
-            .env("RUST_LOG", "warn,zenoh=error,fleet=info,broker=info")
+            .env("RUST_LOG", rust_log)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(std::fs::File::create(&log).unwrap())
