@@ -276,35 +276,39 @@ impl InterestMap {
     /// Roulette wheel on (region, strategy) interest, uniform with probability `uniform` (or when
     /// nothing has interest yet).
     pub fn choose(&self, rng: &mut impl Rng) -> Option<Choice> {
-        let mut entries: Vec<(usize, usize, usize, f64)> = Vec::new();
-        for (i, m) in self.maps.iter().enumerate() {
-            for (r, region) in m.regions.iter().enumerate() {
-                for s in 0..self.n_strategies {
-                    if self.allowed[i][s] {
-                        entries.push((i, r, s, region.interest(s).max(0.0)));
-                    }
-                }
-            }
-        }
-        if entries.is_empty() {
+        // The (space, region, strategy, interest) entries, walked rather than collected: a map
+        // of thousands of regions would otherwise build a vector of hundreds of KiB at every
+        // iteration, which glibc maps and unmaps, page by page, once it outgrows its heap.
+        let entries = || {
+            self.maps.iter().enumerate().flat_map(move |(i, m)| {
+                m.regions.iter().enumerate().flat_map(move |(r, region)| {
+                    (0..self.n_strategies)
+                        .filter(move |&s| self.allowed[i][s])
+                        .map(move |s| (i, r, s, region.interest(s).max(0.0)))
+                })
+            })
+        };
+        // The same sum, in the same order, as summing a collected vector.
+        let (count, total) = entries().fold((0usize, 0.0f64), |(n, t), e| (n + 1, t + e.3));
+        if count == 0 {
             return None;
         }
-        let total: f64 = entries.iter().map(|e| e.3).sum();
-        let pick = if total <= 0.0 || rng.random::<f64>() < self.uniform {
-            rng.random_range(0..entries.len())
+        let (i, r, s, _) = if total <= 0.0 || rng.random::<f64>() < self.uniform {
+            entries().nth(rng.random_range(0..count))?
         } else {
             let mut t = rng.random::<f64>() * total;
-            let mut k = entries.len() - 1;
-            for (j, e) in entries.iter().enumerate() {
+            let mut last = None;
+            let mut picked = None;
+            for e in entries() {
                 if t < e.3 {
-                    k = j;
+                    picked = Some(e);
                     break;
                 }
                 t -= e.3;
+                last = Some(e);
             }
-            k
+            picked.or(last)?
         };
-        let (i, r, s, _) = entries[pick];
         let m = &self.maps[i];
         Some(Choice {
             space: m.space,
