@@ -50,6 +50,8 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // Before any thread starts (zenoh reads it once).
+    fleet::session::use_fleet_runtime();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Fk(a) => commands::fk::run(a),

@@ -146,7 +146,7 @@ impl Broker {
             .spawn(move || {
                 for o in out_rx {
                     match o {
-                        Outgoing::Reply(q, m) => exchange::reply(&q, &m),
+                        Outgoing::Reply(q, m) => demo_reply(&q, &m),
                         Outgoing::Put(key, m) => {
                             let sent = wire::encode(&m).map_err(|e| e.to_string()).and_then(|f| {
                                 s2.put(&key, f)
@@ -360,6 +360,12 @@ fn ask_announcement(s: &Arc<Shared>, name: &str) {
     }
 }
 
+/// Every reply on the broker's demo key: within [`wire::MAX_DEMO_FRAME_BYTES`], so that it
+/// crosses a learner's low-latency link (an answer over it is an Error TooLarge).
+fn demo_reply(q: &Query, m: &Message) {
+    exchange::reply_bounded(q, m, wire::MAX_DEMO_FRAME_BYTES)
+}
+
 /// A learner's demonstration request, answered by a teacher, the live-transfer teacher, or an
 /// error.
 fn route(s: &Arc<Shared>, q: Query) {
@@ -369,14 +375,14 @@ fn route(s: &Arc<Shared>, q: Query) {
         Ok(m) => {
             let e = format!("expected a DemoRequest, got {}", exchange::message_name(&m));
             s.bad_frame("a demo query", &e);
-            return exchange::reply(
+            return demo_reply(
                 &q,
                 &exchange::refusal(exchange::request_id(&m), ErrorCode::Malformed, e),
             );
         }
         Err(e) => {
             s.bad_frame("a demo query", &e);
-            return exchange::reply(&q, &exchange::refusal(0, e.code(), e.to_string()));
+            return demo_reply(&q, &exchange::refusal(0, e.code(), e.to_string()));
         }
     };
     if r.teacher.as_deref() == Some(LIVE_TRANSFER_TEACHER) {
@@ -391,13 +397,13 @@ fn route(s: &Arc<Shared>, q: Query) {
                 exchange::refusal(r.request_id, code, msg)
             }
         };
-        return exchange::reply(&q, &m);
+        return demo_reply(&q, &m);
     }
     let teacher = match s.registry.route(&r) {
         Ok(t) => t,
         Err((code, msg)) => {
             s.counters.no_teacher.fetch_add(1, Ordering::Relaxed);
-            return exchange::reply(&q, &exchange::refusal(r.request_id, code, msg));
+            return demo_reply(&q, &exchange::refusal(r.request_id, code, msg));
         }
     };
     let Ok(key) = keys::teacher_demo(&teacher) else {
@@ -507,7 +513,7 @@ impl Pending {
                 ),
             ),
         };
-        exchange::reply(&q, &m);
+        demo_reply(&q, &m);
     }
 }
 

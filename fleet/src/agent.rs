@@ -92,14 +92,22 @@ pub fn parse_teacher(text: &str) -> Result<TeacherInfo, String> {
 #[derive(Debug, Clone, Copy)]
 pub struct Timeouts {
     pub demo: Duration,
+    /// How long the learner polls for a demonstration before it sleeps on it (its core stays
+    /// its own: see `exchange::first_reply`); zero: it sleeps at once.
+    pub demo_spin: Duration,
     pub dataset: Duration,
     pub repertoire: Duration,
 }
+
+/// The default of [`Timeouts::demo_spin`]: longer than nearly every answer on a loopback or
+/// LAN fleet (a median of 0.3 to 0.6 ms, a p99 of 1 to 2 ms), short against the 200 ms timeout.
+pub const DEMO_SPIN: Duration = Duration::from_millis(5);
 
 impl Default for Timeouts {
     fn default() -> Self {
         Timeouts {
             demo: Duration::from_millis(200),
+            demo_spin: DEMO_SPIN,
             dataset: Duration::from_secs(2),
             repertoire: Duration::from_secs(2),
         }
@@ -134,12 +142,23 @@ pub enum AgentError {
 
 /// Runs the agent to its last iteration, or until `stop` is set (SIGINT/SIGTERM): the outputs
 /// are then complete for the iterations done. Returns summary.json's object.
+///
+/// Its demonstration requests go on `requests` (a low-latency session of the same fleet,
+/// [`crate::session::open_low_latency`], or `session` itself), everything else on `session`.
 pub fn run_agent(
     session: &Session,
+    requests: &Session,
     spec: &AgentSpec,
     stop: &AtomicBool,
 ) -> Result<Value, AgentError> {
-    run_agent_checkpointed(session, spec, None, stop, &AgentCheckpoints::default())
+    run_agent_checkpointed(
+        session,
+        requests,
+        spec,
+        None,
+        stop,
+        &AgentCheckpoints::default(),
+    )
 }
 
 /// An agent's checkpoints (`sgim agent --checkpoint-every C --resume DIR`).
@@ -157,6 +176,7 @@ pub struct AgentCheckpoints {
 /// resumed from one.
 pub fn run_agent_checkpointed(
     session: &Session,
+    requests: &Session,
     spec: &AgentSpec,
     driver: Option<run::DriverFactory>,
     stop: &AtomicBool,
@@ -216,10 +236,10 @@ pub fn run_agent_checkpointed(
             info,
             fleet_name,
             session.clone(),
+            requests.clone(),
             &spec.name,
             &world,
-            spec.timeouts.demo,
-            spec.timeouts.repertoire,
+            spec.timeouts,
             stats.clone(),
         ))
     };

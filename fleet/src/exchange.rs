@@ -4,7 +4,7 @@
 use crate::error::FleetError;
 use common::wire::{self, ErrorCode, ErrorReply, Message, WireError};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use zenoh::bytes::ZBytes;
 // Replies are delivered as they come (ConsolidationMode::None): zenoh's default (Latest) holds
 // every reply until the query's end, which costs a learner one more round trip per request.
@@ -31,13 +31,27 @@ pub fn refusal(request_id: u64, code: ErrorCode, message: impl Into<String>) -> 
 /// Replies `m` to `query` on the query's key. A reply that cannot be encoded becomes an Internal
 /// error reply: a query is always answered.
 pub fn reply(query: &Query, m: &Message) {
+    reply_bounded(query, m, wire::MAX_FRAME_BYTES)
+}
+
+/// [`reply`] with frames of at most `max` bytes: a reply over it becomes an Error TooLarge (what
+/// the broker does on `sgim/broker/demo`, whose askers may be on zenoh's low-latency transport).
+pub fn reply_bounded(query: &Query, m: &Message, max: usize) {
+    let id = request_id(m);
     let frame = match wire::encode(m) {
-        Ok(f) => f,
-        Err(e) => {
-            let id = request_id(m);
-            wire::encode(&refusal(id, ErrorCode::Internal, e.to_string()))
-                .expect("an error reply encodes")
-        }
+        Ok(f) if f.len() <= max => f,
+        Ok(f) => wire::encode(&refusal(
+            id,
+            ErrorCode::TooLarge,
+            format!(
+                "the {} answering request {id} is {} bytes, over the {max} of this reply",
+                message_name(m),
+                f.len()
+            ),
+        ))
+        .expect("an error reply encodes"),
+        Err(e) => wire::encode(&refusal(id, ErrorCode::Internal, e.to_string()))
+            .expect("an error reply encodes"),
     };
     if let Err(e) = query.reply(query.key_expr().clone(), frame).wait() {
         tracing::warn!("replying on {}: {e}", query.key_expr());
@@ -88,6 +102,18 @@ pub fn ask(
     m: &Message,
     timeout: Duration,
 ) -> Result<Message, FleetError> {
+    ask_polling(session, key, m, timeout, Duration::ZERO)
+}
+
+/// [`ask`], polling for the reply during `spin` before sleeping on it (what a learner does for a
+/// demonstration: see [`first_reply`]).
+pub fn ask_polling(
+    session: &Session,
+    key: &str,
+    m: &Message,
+    timeout: Duration,
+    spin: Duration,
+) -> Result<Message, FleetError> {
     let frame = wire::encode(m)?;
     let replies = session
         .get(key)
@@ -97,15 +123,16 @@ pub fn ask(
         .timeout(timeout)
         .wait()
         .map_err(|e| FleetError::zenoh(format!("get {key}"), e))?;
-    first_reply(key, replies, timeout)
+    first_reply(key, replies, timeout, spin)
 }
 
-/// [`ask`] through a querier declared once (what a learner asks many times: it saves the
+/// [`ask_polling`] through a querier declared once (what a learner asks many times: it saves the
 /// key's resolution on every request).
 pub fn ask_querier(
     querier: &zenoh::query::Querier<'static>,
     m: &Message,
     timeout: Duration,
+    spin: Duration,
 ) -> Result<Message, FleetError> {
     let key = querier.key_expr().as_str();
     let frame = wire::encode(m)?;
@@ -114,7 +141,7 @@ pub fn ask_querier(
         .payload(frame)
         .wait()
         .map_err(|e| FleetError::zenoh(format!("get {key}"), e))?;
-    first_reply(key, replies, timeout)
+    first_reply(key, replies, timeout, spin)
 }
 
 /// A querier on `key` with the timeout of its every get.
@@ -132,12 +159,31 @@ pub fn querier(
         .map_err(|e| FleetError::zenoh(format!("querier {key}"), e))
 }
 
+/// The first reply of `replies`, polled for during `spin` before the thread sleeps on it.
+///
+/// Why poll: a thread that sleeps on each answer leaves its core idle, and on a virtual machine
+/// the host hands an idle core to others; the learner comes back to cold caches and computes
+/// slower. Measured with `sgim agent` against `sgim run` at 25,000 iterations on a 2-core VM:
+/// sleeping at once, the agent's computing (its time less its waiting) took 6 to 40 % longer
+/// than the one-process learner's; polling, from 14 % less to 8 % more, which is this machine's
+/// noise (docs/fleet.md, "Latency").
 fn first_reply(
     key: &str,
     replies: zenoh::handlers::FifoChannelHandler<zenoh::query::Reply>,
     timeout: Duration,
+    spin: Duration,
 ) -> Result<Message, FleetError> {
-    match replies.recv() {
+    // Polled first (yielding the core to whatever else is runnable on it), then waited for.
+    let start = Instant::now();
+    let got = loop {
+        match replies.try_recv() {
+            Ok(Some(r)) => break Ok(r),
+            Ok(None) if start.elapsed() < spin => std::thread::yield_now(),
+            Ok(None) => break replies.recv(),
+            Err(e) => break Err(e),
+        }
+    };
+    match got {
         Ok(reply) => match reply.result() {
             Ok(sample) => Ok(wire::decode(&sample.payload().to_bytes())?),
             Err(e) => Err(FleetError::Refused {

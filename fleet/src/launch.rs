@@ -111,6 +111,8 @@ pub struct AgentSection {
     pub evaluate_every: Option<usize>,
     pub execution_sample: Option<usize>,
     pub demo_timeout_ms: Option<u64>,
+    /// `sgim agent --demo-spin-us`.
+    pub demo_spin_us: Option<u64>,
     #[serde(default = "yes")]
     pub record: bool,
     /// Agents that must have finished before this one starts (SGIM-TL from their datasets).
@@ -573,6 +575,7 @@ fn agent_args(a: &AgentSection, o: &Overrides, out: &Path) -> Vec<String> {
         "--demo-timeout-ms",
         a.demo_timeout_ms.map(|c| c.to_string()),
     );
+    opt("--demo-spin-us", a.demo_spin_us.map(|c| c.to_string()));
     for t in &a.extra_teachers {
         v.extend(["--extra-teacher".into(), t.clone()]);
     }

@@ -4,13 +4,14 @@
 //! does not fit this robot) is a [`TeacherError::Unavailable`], after which the learner explores
 //! alone and credits the teacher no interest.
 
+use crate::agent::Timeouts;
 use crate::exchange;
 use common::teacher::{check_request, Demo, Teacher, TeacherError, TeacherInfo};
 use common::wire::{keys, DemoRequest, Message};
 use common::{Space, World};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 use zenoh::Session;
 
 /// What a learner's remote requests did, over all its remote teachers.
@@ -52,12 +53,14 @@ pub struct RemoteTeacher {
     info: TeacherInfo,
     /// Its name in the fleet (what the broker routes by).
     fleet_name: String,
+    /// The ordinary session (repertoires: large frames).
     session: Session,
+    /// The session of demonstration requests (low-latency: small frames only).
+    requests: Session,
     learner: String,
     spaces: Vec<Space>,
     primitive_dim: usize,
-    timeout: Duration,
-    repertoire_timeout: Duration,
+    timeouts: Timeouts,
     next_id: AtomicU64,
     stats: Arc<RequestStats>,
     /// Declared once on the broker's demo key; `None` if it could not be (asked plainly then).
@@ -67,18 +70,20 @@ pub struct RemoteTeacher {
 impl RemoteTeacher {
     /// `info` is what the learner's setup says of the teacher, `fleet_name` its name in the
     /// fleet; answers are checked against `world` (its spaces and its primitives' size).
+    /// Demonstrations are asked on `requests` (a low-latency session,
+    /// [`crate::session::open_low_latency`], or `session` itself), the repertoire on `session`.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         info: TeacherInfo,
         fleet_name: String,
         session: Session,
+        requests: Session,
         learner: &str,
         world: &World,
-        timeout: Duration,
-        repertoire_timeout: Duration,
+        timeouts: Timeouts,
         stats: Arc<RequestStats>,
     ) -> RemoteTeacher {
-        let querier = exchange::querier(&session, keys::broker_demo(), timeout)
+        let querier = exchange::querier(&requests, keys::broker_demo(), timeouts.demo)
             .map_err(|e| tracing::warn!("{e}"))
             .ok();
         RemoteTeacher {
@@ -86,11 +91,11 @@ impl RemoteTeacher {
             info,
             fleet_name,
             session,
+            requests,
             learner: learner.to_string(),
             spaces: world.spaces().to_vec(),
             primitive_dim: world.primitive_dim(),
-            timeout,
-            repertoire_timeout,
+            timeouts,
             next_id: AtomicU64::new(1),
             stats,
         }
@@ -131,9 +136,16 @@ impl RemoteTeacher {
             kind: Some(self.info.kind),
             teacher: Some(self.fleet_name.clone()),
         });
+        let t = &self.timeouts;
         let reply = match &self.querier {
-            Some(q) => exchange::ask_querier(q, &m, self.timeout),
-            None => exchange::ask(&self.session, &keys::broker_demo(), &m, self.timeout),
+            Some(q) => exchange::ask_querier(q, &m, t.demo, t.demo_spin),
+            None => exchange::ask_polling(
+                &self.requests,
+                &keys::broker_demo(),
+                &m,
+                t.demo,
+                t.demo_spin,
+            ),
         }
         .map_err(|e| self.unavailable(e.to_string()))?;
         match reply {
@@ -182,7 +194,7 @@ impl Teacher for RemoteTeacher {
                     teacher: self.info.name.clone(),
                     demos: Vec::new(),
                 }),
-                self.repertoire_timeout,
+                self.timeouts.repertoire,
             )
             .map_err(|e| e.to_string())?
             {

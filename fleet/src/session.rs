@@ -5,6 +5,10 @@
 //! scouting would send packets beyond loopback, and across machines explicit endpoints are what
 //! a user configures anyway). The scouting delay is 0 so that a router opens at once.
 //!
+//! Latency: [`use_fleet_runtime`] sets how zenoh's runtimes share threads, and
+//! [`open_low_latency`] opens the session of a learner's demonstration requests on zenoh's
+//! low-latency transport (docs/fleet.md, "Latency").
+//!
 //! TLS ([`Tls`]): `tls/HOST:PORT` endpoints with PEM files, given here or in the json5 file's
 //! `transport.link.tls`; every file named there is checked before zenoh sees it, so a missing or
 //! unreadable certificate is an error naming the file and the field.
@@ -257,8 +261,50 @@ pub fn config(file: &Path, endpoints: &Endpoints) -> Result<Config, FleetError> 
 
 /// Opens a session (about 1 to 5 ms on loopback).
 pub fn open(file: &Path, endpoints: &Endpoints) -> Result<Session, FleetError> {
-    let c = config(file, endpoints)?;
+    open_config(config(file, endpoints)?, file)
+}
+
+fn open_config(c: Config, file: &Path) -> Result<Session, FleetError> {
     zenoh::open(c)
         .wait()
         .map_err(|e| FleetError::zenoh(format!("opening a session from {}", file.display()), e))
+}
+
+/// [`open`] on zenoh's low-latency transport: each frame is written to the socket by the thread
+/// that sends it, with no transmission task to wake (a demonstration request one per 2 ms on
+/// loopback: about a fifth faster). The link is low-latency only if the router asks for it too
+/// (configs/zenoh/router.json5 does); otherwise it is an ordinary one. QoS is off on it, as
+/// zenoh requires.
+///
+/// The low-latency transport does not fragment: a frame it receives over 64 KiB closes the
+/// link. So such a session carries only a learner's demonstration requests, whose replies the
+/// broker keeps under [`common::wire::MAX_DEMO_FRAME_BYTES`]; datasets and records go on the
+/// ordinary session.
+pub fn open_low_latency(file: &Path, endpoints: &Endpoints) -> Result<Session, FleetError> {
+    let mut c = config(file, endpoints)?;
+    for (key, value) in [
+        ("transport/unicast/lowlatency", "true"),
+        ("transport/unicast/qos/enabled", "false"),
+    ] {
+        c.insert_json5(key, value).map_err(|e| FleetError::Config {
+            file: file.to_path_buf(),
+            message: format!("{key} = {value}: {e}"),
+        })?;
+    }
+    open_config(c, file)
+}
+
+/// How the fleet's processes run zenoh's runtimes (zenoh's `ZENOH_RUNTIME` variable, RON): its
+/// acceptor and application runtimes handed over to its rx runtime, so that a socket is polled
+/// by the runtime whose task reads it and a frame received wakes one thread, not two (a
+/// demonstration request one per 2 ms through the broker: about 15 % faster on loopback). The
+/// tx runtime stays its own: zenoh deadlocks when its rx and tx tasks share one.
+pub const FLEET_RUNTIME: &str = "(acc: (handover: rx), app: (handover: rx))";
+
+/// Sets `ZENOH_RUNTIME` to [`FLEET_RUNTIME`] unless the user set it. Call it first thing in
+/// `main`, before any thread starts: zenoh reads the variable once, at its first use.
+pub fn use_fleet_runtime() {
+    if std::env::var_os("ZENOH_RUNTIME").is_none() {
+        std::env::set_var("ZENOH_RUNTIME", FLEET_RUNTIME);
+    }
 }

@@ -48,6 +48,10 @@ pub struct Args {
     /// How long a demonstration request waits (ms), then the learner explores alone.
     #[arg(long, default_value_t = 200)]
     demo_timeout_ms: u64,
+    /// How long the learner polls for a demonstration (us) before it sleeps on it: its core
+    /// stays its own (docs/fleet.md, "Latency"); 0: it sleeps at once.
+    #[arg(long, default_value_t = fleet::agent::DEMO_SPIN.as_micros() as u64)]
+    demo_spin_us: u64,
     /// How long each dataset batch waits (ms).
     #[arg(long, default_value_t = 2000)]
     dataset_timeout_ms: u64,
@@ -76,6 +80,9 @@ pub fn run(a: Args) -> Result<()> {
     net::init_logs();
     let stop = net::stop_flag()?;
     let session = a.net.open("configs/zenoh/client.json5")?;
+    // The learner's demonstration requests go on a low-latency session of their own (small
+    // frames only; docs/fleet.md, "Latency").
+    let requests = a.net.open_low_latency("configs/zenoh/client.json5")?;
     let spec = AgentSpec {
         name: a.name,
         setup: a.setup,
@@ -91,6 +98,7 @@ pub fn run(a: Args) -> Result<()> {
         publish_every: a.publish_every,
         timeouts: Timeouts {
             demo: Duration::from_millis(a.demo_timeout_ms),
+            demo_spin: Duration::from_micros(a.demo_spin_us),
             dataset: Duration::from_millis(a.dataset_timeout_ms),
             ..Timeouts::default()
         },
@@ -110,8 +118,14 @@ pub fn run(a: Args) -> Result<()> {
         every: a.checkpoint_every,
         resume: a.resume,
     };
-    let mut summary =
-        fleet::agent::run_agent_checkpointed(&session, &spec, driver, &stop, &checkpoints)?;
+    let mut summary = fleet::agent::run_agent_checkpointed(
+        &session,
+        &requests,
+        &spec,
+        driver,
+        &stop,
+        &checkpoints,
+    )?;
     summary["peak_rss_mb"] = serde_json::json!(super::progress::peak_rss_mb());
     agents::run::write_summary(&spec.out, &summary)?;
     super::print_json(&summary)

@@ -68,6 +68,24 @@ impl TlsArgs {
 
 impl NetArgs {
     pub fn open(&self, default_file: &str) -> Result<zenoh::Session> {
+        let (file, endpoints) = self.resolve(default_file)?;
+        fleet::session::open(&file, &endpoints)
+            .with_context(|| format!("opening the zenoh session of {}", file.display()))
+    }
+
+    /// A second session of the same file and flags on zenoh's low-latency transport: an
+    /// agent's demonstration requests (fleet::session::open_low_latency).
+    pub fn open_low_latency(&self, default_file: &str) -> Result<zenoh::Session> {
+        let (file, endpoints) = self.resolve(default_file)?;
+        fleet::session::open_low_latency(&file, &endpoints).with_context(|| {
+            format!(
+                "opening the low-latency zenoh session of {}",
+                file.display()
+            )
+        })
+    }
+
+    fn resolve(&self, default_file: &str) -> Result<(PathBuf, fleet::Endpoints)> {
         let file = self
             .zenoh
             .clone()
@@ -93,8 +111,7 @@ impl NetArgs {
             security,
             tls: self.tls.tls(),
         };
-        fleet::session::open(&file, &endpoints)
-            .with_context(|| format!("opening the zenoh session of {}", file.display()))
+        Ok((file, endpoints))
     }
 }
 

@@ -23,6 +23,12 @@ pub const LIVE_TRANSFER_TEACHER: &str = "LiveTransfer";
 /// Largest frame accepted (1 MiB); a dataset is sent in batches below it.
 pub const MAX_FRAME_BYTES: usize = 1 << 20;
 
+/// The largest reply to a demonstration request the broker sends (a DemoReply or an Error on
+/// `sgim/broker/demo`): learners ask on zenoh's low-latency transport, which carries no frame
+/// over 64 KiB, and zenoh's own headers need the rest. A teacher's answer over it reaches the
+/// learner as an Error TooLarge.
+pub const MAX_DEMO_FRAME_BYTES: usize = 60_000;
+
 /// Why a frame was refused.
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum WireError {
