@@ -1,17 +1,22 @@
 //! The fleet's figures on loopback, printed (a bench script, not criterion: each figure is a
-//! distribution or a side-by-side ratio). Broker, teachers and learner run in this process, each
-//! with its own zenoh session, talking over TCP on 127.0.0.1 (multicast scouting off).
+//! distribution or a side-by-side ratio). The broker and the simulation setup's teachers run in
+//! processes of their own, as `sgim fleet` runs them (this bench started again with
+//! `SGIM_BENCH_ROLE`); the learner runs in this one; they talk over TCP on 127.0.0.1 (multicast
+//! scouting off).
 //!
-//! `cargo bench -p broker --bench fleet` (about 3 minutes). Figures:
+//! `cargo bench -p broker --bench fleet` (about 5 minutes). Figures:
 //! 1. a demonstration request through the broker: median, mean, p99, max over 5,000 back to back
 //!    and over 1,000 one per 2 ms (a learner's rate: the threads asleep between requests); and
 //!    straight to the teacher, for comparison, interleaved with them;
 //! 2. the batch transfer of a 25,000-iteration dataset: records per second;
-//! 3. a learner in the fleet against the same learner in one process, same seed, alternated
-//!    over 5 rounds (`SGIM_BENCH_ROUNDS`), with the time the fleet agent spent waiting.
+//! 3. a learner in the fleet against the same learner in one process, same seed, 25,000
+//!    iterations (`SGIM_BENCH_ITERATIONS`), alternated over 5 rounds (`SGIM_BENCH_ROUNDS`), with
+//!    the time the fleet agent spent waiting.
 //!
 //! `SGIM_BENCH_ZENOH_DIR=DIR` takes the zenoh files from DIR instead of configs/zenoh (to compare
-//! transport settings), `SGIM_BENCH_ONLY_REQUESTS=1` stops after figure 1.
+//! transport settings), `SGIM_BENCH_ONLY_REQUESTS=1` stops after figure 1,
+//! `SGIM_BENCH_ONLY_LEARNER=1` runs figure 3 alone. zenoh's runtimes are the fleet's
+//! (`fleet::session::FLEET_RUNTIME`) unless `ZENOH_RUNTIME` says otherwise.
 
 use agents::algorithm::AlgorithmConfig;
 use agents::run::{self, RunContext, RunSpec};
@@ -24,7 +29,9 @@ use fleet::dataset::{self, DatasetPublisher};
 use fleet::teacher_server::TeacherServer;
 use fleet::Endpoints;
 use rand::Rng;
+use std::io::BufRead;
 use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -53,11 +60,89 @@ fn open(file: &str, listen: Vec<String>, connect: Vec<String>) -> zenoh::Session
     .unwrap()
 }
 
+/// This thread's CPU time and time spent runnable but not running (seconds), from
+/// /proc/thread-self/schedstat: what splits a fleet agent's extra time into work and sleeping
+/// on its requests. `None` off Linux.
+fn thread_times() -> Option<(f64, f64)> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let mut f = s.split_whitespace().map(|v| v.parse::<f64>().ok());
+    Some((f.next()?? / 1e9, f.next()?? / 1e9))
+}
+
+/// A process of the fleet started by this bench; killed when dropped.
+struct Role(std::process::Child);
+
+impl Drop for Role {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts this bench again as the fleet's `role` (broker or teachers) on endpoint `ep`, and
+/// waits for its readiness line.
+fn spawn_role(role: &str, ep: &str, scratch: &Path) -> Role {
+    let mut child = Command::new(std::env::current_exe().unwrap())
+        .env("SGIM_BENCH_ROLE", role)
+        .env("SGIM_BENCH_ENDPOINT", ep)
+        .env("SGIM_BENCH_SCRATCH", scratch)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    let stdout = child.stdout.take().unwrap();
+    let _ = std::io::BufReader::new(stdout).read_line(&mut line);
+    let role_process = Role(child);
+    assert_eq!(line.trim(), "ready", "the {role} process did not start");
+    role_process
+}
+
+/// The child's side of [`spawn_role`]: serves until its stdin closes (the bench ended, or died).
+fn serve(role: &str) {
+    let ep = std::env::var("SGIM_BENCH_ENDPOINT").unwrap();
+    let scratch = PathBuf::from(std::env::var_os("SGIM_BENCH_SCRATCH").unwrap());
+    let session;
+    let _serving: Box<dyn std::any::Any> = match role {
+        "broker" => {
+            session = open("router.json5", vec![ep], vec![]);
+            Box::new(
+                Broker::start(
+                    &session,
+                    BrokerConfig {
+                        store: scratch.join("datasets"),
+                        forward_timeout: Duration::from_millis(150),
+                        info_timeout: Duration::from_secs(1),
+                    },
+                )
+                .unwrap(),
+            )
+        }
+        "teachers" => {
+            let setup = Setup::load(&root().join("configs/setups/simulation.toml")).unwrap();
+            let teachers = teachers::build_teachers(&setup).unwrap();
+            session = open("client.json5", vec![], vec![ep]);
+            Box::new(TeacherServer::start(&session, &setup.name, &teachers).unwrap())
+        }
+        other => panic!("SGIM_BENCH_ROLE={other}: broker or teachers"),
+    };
+    println!("ready");
+    let mut line = String::new();
+    while std::io::stdin().read_line(&mut line).is_ok_and(|n| n > 0) {
+        line.clear();
+    }
+}
+
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * p).round() as usize]
 }
 
 fn main() {
+    fleet::session::use_fleet_runtime();
+    if let Ok(role) = std::env::var("SGIM_BENCH_ROLE") {
+        return serve(&role);
+    }
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
@@ -66,22 +151,22 @@ fn main() {
     let ep = format!("tcp/127.0.0.1:{port}");
     let scratch = std::env::temp_dir().join(format!("sgim-bench-fleet-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&scratch);
-    let router = open("router.json5", vec![ep.clone()], vec![]);
-    let broker = Broker::start(
-        &router,
-        BrokerConfig {
-            store: scratch.join("datasets"),
-            forward_timeout: Duration::from_millis(150),
-            info_timeout: Duration::from_secs(1),
-        },
-    )
-    .unwrap();
+    let broker = spawn_role("broker", &ep, &scratch);
+    let teacher_process = spawn_role("teachers", &ep, &scratch);
     let setup_path = root().join("configs/setups/simulation.toml");
     let setup = Setup::load(&setup_path).unwrap();
     let teachers = teachers::build_teachers(&setup).unwrap();
-    let tsession = open("client.json5", vec![], vec![ep.clone()]);
-    let _server = TeacherServer::start(&tsession, &setup.name, &teachers).unwrap();
     let learner = open("client.json5", vec![], vec![ep.clone()]);
+    // A learner's demonstration requests go on a low-latency session of their own, as
+    // `sgim agent` opens it, and are polled for as a learner does.
+    let requests = fleet::session::open_low_latency(
+        &zenoh_dir().join("client.json5"),
+        &Endpoints {
+            connect: vec![ep.clone()],
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let t = Instant::now();
     while fleet::launch::live_teachers(&learner)
         .unwrap_or_default()
@@ -105,10 +190,14 @@ fn main() {
     ];
     // Back to back (the threads stay awake), then as a learner asks: one request per 2 ms of
     // work in between (about an SGIM-PB learner's rate), so that each finds the threads asleep.
+    let only_learner = std::env::var_os("SGIM_BENCH_ONLY_LEARNER").is_some();
     for (n, gap, how) in [
         (5500u64, Duration::ZERO, "back to back"),
         (1100, Duration::from_millis(2), "one per 2 ms"),
     ] {
+        if only_learner {
+            break;
+        }
         let mut lat = vec![Vec::new(); ways.len()];
         for i in 0..n {
             let (name, space) = if i % 2 == 0 {
@@ -140,8 +229,14 @@ fn main() {
                     std::hint::spin_loop();
                 }
                 let t = Instant::now();
-                let r =
-                    fleet::exchange::ask(&learner, &key, &m, Duration::from_millis(200)).unwrap();
+                let r = fleet::exchange::ask_polling(
+                    &requests,
+                    &key,
+                    &m,
+                    Duration::from_millis(200),
+                    fleet::agent::DEMO_SPIN,
+                )
+                .unwrap();
                 let us = t.elapsed().as_secs_f64() * 1e6;
                 assert!(matches!(r, Message::DemoReply(_)), "{r:?}");
                 if i >= n / 11 {
@@ -182,46 +277,15 @@ fn main() {
         evaluate_every: iterations,
         execution_sample: 5,
     };
-    let out = run::run(&ctx, &spec(25_000), None, &mut |_| {}).unwrap();
-    let mut publisher = DatasetPublisher::new(&learner, "right", &setup.name).unwrap();
-    let t = Instant::now();
-    publisher.publish(&out.procedures).unwrap();
-    let published = t.elapsed().as_secs_f64();
-    let n = out.procedures.len();
-    let t = Instant::now();
-    while broker
-        .stats()
-        .datasets
-        .get("right")
-        .map_or(0, |d| d.records)
-        < n
-    {
-        assert!(t.elapsed() < Duration::from_secs(30), "records not stored");
-        std::thread::sleep(Duration::from_millis(1));
+    if !only_learner {
+        batch_transfer(&ctx, &spec(25_000), &learner);
     }
-    let stored = published + t.elapsed().as_secs_f64();
-    let mut rates = Vec::new();
-    for _ in 0..5 {
-        let t = Instant::now();
-        let got = dataset::fetch(&learner, "right", 2000, Duration::from_secs(2)).unwrap();
-        let s = t.elapsed().as_secs_f64();
-        assert_eq!(got.len(), n);
-        let transfer = dataset::to_transfer("right", &got, world).unwrap();
-        assert_eq!(transfer.len(), n);
-        rates.push(n as f64 / s);
-    }
-    rates.sort_by(f64::total_cmp);
-    println!(
-        "batch transfer of a 25,000-iteration dataset ({n} procedure records): median {:.0} records/s \
-         (min {:.0}); published and stored in {:.1} ms ({:.0} records/s)",
-        rates[2],
-        rates[0],
-        stored * 1e3,
-        n as f64 / stored
-    );
-
     // 3. The same learner in the fleet and in one process, alternated.
-    let iterations = 10_000;
+    // The paper's run length and the local fleet file's (`SGIM_BENCH_ITERATIONS` for others).
+    let iterations: usize = std::env::var("SGIM_BENCH_ITERATIONS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(25_000);
     let stop = AtomicBool::new(false);
     let mut single = Vec::new();
     let mut fleet = Vec::new();
@@ -230,39 +294,55 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(5);
     for round in 0..rounds {
-        let o = run::run(&ctx, &spec(iterations), None, &mut |_| {}).unwrap();
-        single.push(o.wall_seconds);
-        let agent = AgentSpec {
-            name: format!("bench{round}"),
-            setup: setup_path.clone(),
-            algorithm: "SGIM-PB".into(),
-            iterations,
-            seed: 1,
-            evaluate_every: iterations,
-            execution_sample: 5,
-            transfer_from: None,
-            live_transfer: false,
-            live_transfer_cost: None,
-            extra_teachers: Vec::new(),
-            publish_every: 100,
-            timeouts: Timeouts::default(),
-            dataset_batch: 2000,
-            record: agents::record::RecordConfig {
-                enabled: false,
-                trace_every: 0,
-            },
-            out: scratch.join(format!("agent{round}")),
+        // The one-process learner; it builds the agent's fixture (testbench and teachers) too,
+        // so that the CPU times compare like with like.
+        let one_process = || {
+            let t0 = thread_times();
+            let local = teachers::build_teachers(&setup).unwrap();
+            let _fixture = Testbench::build(&setup, &local).unwrap();
+            let o = run::run(&ctx, &spec(iterations), None, &mut |_| {}).unwrap();
+            (o, t0.zip(thread_times()).map(|(a, b)| b.0 - a.0))
         };
-        let s = fleet::agent::run_agent(&learner, &agent, &stop).unwrap();
-        let requests = &s["fleet"]["requests"];
-        assert_eq!(requests["failed"], 0);
-        let n = requests["requests"].as_u64().unwrap_or(0).max(1);
-        println!(
-            "  fleet round {round}: {n} requests, mean {:.0} us, max {} us, {:.3} s waiting in all",
-            requests["total_us"].as_f64().unwrap_or(0.0) / n as f64,
-            requests["max_us"],
-            requests["total_us"].as_f64().unwrap_or(0.0) / 1e6
-        );
+        let in_fleet = || {
+            let agent = AgentSpec {
+                name: format!("bench{round}"),
+                setup: setup_path.clone(),
+                algorithm: "SGIM-PB".into(),
+                iterations,
+                seed: 1,
+                evaluate_every: iterations,
+                execution_sample: 5,
+                transfer_from: None,
+                live_transfer: false,
+                live_transfer_cost: None,
+                extra_teachers: Vec::new(),
+                publish_every: 100,
+                timeouts: Timeouts::default(),
+                dataset_batch: 2000,
+                record: agents::record::RecordConfig {
+                    enabled: false,
+                    trace_every: 0,
+                },
+                out: scratch.join(format!("agent{round}")),
+            };
+            let t0 = thread_times();
+            let s = fleet::agent::run_agent(&learner, &requests, &agent, &stop).unwrap();
+            (s, t0.zip(thread_times()).map(|(a, b)| b.0 - a.0))
+        };
+        // Every other round the fleet runs first: the order's own effect (the heap, the
+        // caches) cancels out over the rounds.
+        let ((o, cpu_one), (s, cpu_fleet)) = if round % 2 == 0 {
+            let a = one_process();
+            (a, in_fleet())
+        } else {
+            let b = in_fleet();
+            (one_process(), b)
+        };
+        single.push(o.wall_seconds);
+        let asked = &s["fleet"]["requests"];
+        assert_eq!(asked["failed"], 0);
+        let n = asked["requests"].as_u64().unwrap_or(0).max(1);
+        let waiting = asked["total_us"].as_f64().unwrap_or(0.0) / 1e6;
         assert_eq!(
             s["final_error"]["all"].as_f64().unwrap(),
             o.evaluations.last().unwrap().1.all,
@@ -270,8 +350,19 @@ fn main() {
         );
         fleet.push(s["wall_seconds"].as_f64().unwrap());
         println!(
-            "  round {round}: one process {:.3} s, fleet agent {:.3} s",
-            single[round], fleet[round]
+            "  round {round} ({} first): one process {:.3} s, fleet agent {:.3} s, of which {:.3} s \
+             waiting on {n} requests (mean {:.0} us, max {} us); this thread's CPU (with the \
+             fixture) {}",
+            if round % 2 == 0 { "one process" } else { "fleet" },
+            single[round],
+            fleet[round],
+            waiting,
+            waiting * 1e6 / n as f64,
+            asked["max_us"],
+            match (cpu_one, cpu_fleet) {
+                (Some(a), Some(b)) => format!("{a:.3} s and {b:.3} s"),
+                _ => "unknown".into(),
+            }
         );
     }
     let median = |v: &[f64]| {
@@ -292,6 +383,45 @@ fn main() {
         paired.iter().map(|r| (r * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
         median(&paired)
     );
+    drop(teacher_process);
     drop(broker);
     let _ = std::fs::remove_dir_all(&scratch);
+}
+
+/// Figure 2: a 25,000-iteration learner's dataset published, stored, and fetched 5 times.
+fn batch_transfer(ctx: &RunContext, spec: &RunSpec, learner: &zenoh::Session) {
+    let setup = &ctx.setup;
+    let world = setup.world();
+    let out = run::run(ctx, spec, None, &mut |_| {}).unwrap();
+    let mut publisher = DatasetPublisher::new(learner, "right", &setup.name).unwrap();
+    let t = Instant::now();
+    publisher.publish(&out.procedures).unwrap();
+    let published = t.elapsed().as_secs_f64();
+    let n = out.procedures.len();
+    let t = Instant::now();
+    // Stored: the broker acknowledges what it has synced to disk.
+    while publisher.acked() < n {
+        assert!(t.elapsed() < Duration::from_secs(30), "records not stored");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let stored = published + t.elapsed().as_secs_f64();
+    let mut rates = Vec::new();
+    for _ in 0..5 {
+        let t = Instant::now();
+        let got = dataset::fetch(learner, "right", 2000, Duration::from_secs(2)).unwrap();
+        let s = t.elapsed().as_secs_f64();
+        assert_eq!(got.len(), n);
+        let transfer = dataset::to_transfer("right", &got, world).unwrap();
+        assert_eq!(transfer.len(), n);
+        rates.push(n as f64 / s);
+    }
+    rates.sort_by(f64::total_cmp);
+    println!(
+        "batch transfer of a 25,000-iteration dataset ({n} procedure records): median {:.0} records/s \
+         (min {:.0}); published and stored in {:.1} ms ({:.0} records/s)",
+        rates[2],
+        rates[0],
+        stored * 1e3,
+        n as f64 / stored
+    );
 }
