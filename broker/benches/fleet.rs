@@ -10,8 +10,9 @@
 //!    straight to the teacher, for comparison, interleaved with them;
 //! 2. the batch transfer of a 25,000-iteration dataset: records per second;
 //! 3. a learner in the fleet against the same learner in one process, same seed, 25,000
-//!    iterations (`SGIM_BENCH_ITERATIONS`), alternated over 5 rounds (`SGIM_BENCH_ROUNDS`), with
-//!    the time the fleet agent spent waiting.
+//!    iterations (`SGIM_BENCH_ITERATIONS`), alternated over 5 rounds (`SGIM_BENCH_ROUNDS`), split
+//!    into the fleet agent's waiting (less the one-process learner's time in its teachers) and
+//!    the rest (the agent computing slower or faster: the machine's noise, mostly).
 //!
 //! `SGIM_BENCH_ZENOH_DIR=DIR` takes the zenoh files from DIR instead of configs/zenoh (to compare
 //! transport settings), `SGIM_BENCH_ONLY_REQUESTS=1` stops after figure 1,
@@ -131,6 +132,37 @@ fn serve(role: &str) {
     let mut line = String::new();
     while std::io::stdin().read_line(&mut line).is_ok_and(|n| n > 0) {
         line.clear();
+    }
+}
+
+/// An in-process teacher that adds up the time its demonstrations take: the one-process
+/// learner's share of what a fleet agent waits for (the teacher computes the same answers there).
+struct Timed {
+    inner: Arc<dyn common::teacher::Teacher>,
+    nanos: Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl common::teacher::Teacher for Timed {
+    fn info(&self) -> &common::teacher::TeacherInfo {
+        self.inner.info()
+    }
+
+    fn demonstrate(
+        &self,
+        space: Space,
+        goal: &[f64],
+    ) -> Result<common::teacher::Demo, common::teacher::TeacherError> {
+        let t = Instant::now();
+        let r = self.inner.demonstrate(space, goal);
+        self.nanos.fetch_add(
+            t.elapsed().as_nanos() as u64,
+            std::sync::atomic::Ordering::Relaxed,
+        );
+        r
+    }
+
+    fn repertoire(&self) -> Vec<common::teacher::Demo> {
+        self.inner.repertoire()
     }
 }
 
@@ -263,10 +295,19 @@ fn main() {
     }
     // 2. The batch transfer of a 25,000-iteration dataset.
     let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
+    let in_teachers = Arc::new(std::sync::atomic::AtomicU64::new(0));
     let ctx = RunContext {
         driver: None,
         setup: setup.clone(),
-        teachers: teachers.clone(),
+        teachers: teachers
+            .iter()
+            .map(|t| {
+                Arc::new(Timed {
+                    inner: t.clone(),
+                    nanos: in_teachers.clone(),
+                }) as Arc<dyn common::teacher::Teacher>
+            })
+            .collect(),
         testbench,
     };
     let spec = |iterations: usize| RunSpec {
@@ -289,6 +330,11 @@ fn main() {
     let stop = AtomicBool::new(false);
     let mut single = Vec::new();
     let mut fleet = Vec::new();
+    // Per round: the fleet agent's waiting less the one-process learner's time in its teachers,
+    // over the one-process run (the part of the ratio that is not the machine's noise).
+    let mut net = Vec::new();
+    // And the rest of the difference: the fleet agent computing slower or faster (the noise).
+    let mut rest = Vec::new();
     let rounds: usize = std::env::var("SGIM_BENCH_ROUNDS")
         .ok()
         .and_then(|v| v.parse().ok())
@@ -300,8 +346,10 @@ fn main() {
             let t0 = thread_times();
             let local = teachers::build_teachers(&setup).unwrap();
             let _fixture = Testbench::build(&setup, &local).unwrap();
+            in_teachers.store(0, std::sync::atomic::Ordering::Relaxed);
             let o = run::run(&ctx, &spec(iterations), None, &mut |_| {}).unwrap();
-            (o, t0.zip(thread_times()).map(|(a, b)| b.0 - a.0))
+            let teaching = in_teachers.load(std::sync::atomic::Ordering::Relaxed) as f64 / 1e9;
+            (o, t0.zip(thread_times()).map(|(a, b)| b.0 - a.0), teaching)
         };
         let in_fleet = || {
             let agent = AgentSpec {
@@ -331,7 +379,7 @@ fn main() {
         };
         // Every other round the fleet runs first: the order's own effect (the heap, the
         // caches) cancels out over the rounds.
-        let ((o, cpu_one), (s, cpu_fleet)) = if round % 2 == 0 {
+        let ((o, cpu_one, teaching), (s, cpu_fleet)) = if round % 2 == 0 {
             let a = one_process();
             (a, in_fleet())
         } else {
@@ -364,6 +412,14 @@ fn main() {
                 _ => "unknown".into(),
             }
         );
+        println!(
+            "    the one-process learner spent {teaching:.3} s in its teachers: the fleet's waiting \
+             costs {:.3} s more, {:.1} % of the one-process run",
+            waiting - teaching,
+            (waiting - teaching) / single[round] * 100.0
+        );
+        net.push((waiting - teaching) / single[round]);
+        rest.push((fleet[round] - waiting - single[round] + teaching) / single[round]);
     }
     let median = |v: &[f64]| {
         let mut v = v.to_vec();
@@ -382,6 +438,12 @@ fn main() {
         per_it(&fleet) / per_it(&single),
         paired.iter().map(|r| (r * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
         median(&paired)
+    );
+    println!(
+        "the fleet's waiting, less the one-process learner's time in its teachers: median {:.1} % \
+         of the one-process run; the rest of the difference (computing): median {:+.1} %",
+        median(&net) * 100.0,
+        median(&rest) * 100.0
     );
     drop(teacher_process);
     drop(broker);
