@@ -297,17 +297,13 @@ impl InterestMap {
             entries().nth(rng.random_range(0..count))?
         } else {
             let mut t = rng.random::<f64>() * total;
-            let mut last = None;
-            let mut picked = None;
-            for e in entries() {
-                if t < e.3 {
-                    picked = Some(e);
-                    break;
-                }
-                t -= e.3;
-                last = Some(e);
-            }
-            picked.or(last)?
+            let picked = entries().find(|e| {
+                let hit = t < e.3;
+                t -= if hit { 0.0 } else { e.3 };
+                hit
+            });
+            // Past the end only by rounding: the last entry.
+            picked.or_else(|| entries().last())?
         };
         let m = &self.maps[i];
         Some(Choice {

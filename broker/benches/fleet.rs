@@ -61,13 +61,11 @@ fn open(file: &str, listen: Vec<String>, connect: Vec<String>) -> zenoh::Session
     .unwrap()
 }
 
-/// This thread's CPU time and time spent runnable but not running (seconds), from
-/// /proc/thread-self/schedstat: what splits a fleet agent's extra time into work and sleeping
-/// on its requests. `None` off Linux.
-fn thread_times() -> Option<(f64, f64)> {
+/// This thread's CPU time (seconds), from /proc/thread-self/schedstat: what tells a fleet
+/// agent's extra time spent working from its time asleep on its requests. `None` off Linux.
+fn thread_cpu() -> Option<f64> {
     let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    let mut f = s.split_whitespace().map(|v| v.parse::<f64>().ok());
-    Some((f.next()?? / 1e9, f.next()?? / 1e9))
+    Some(s.split_whitespace().next()?.parse::<f64>().ok()? / 1e9)
 }
 
 /// A process of the fleet started by this bench; killed when dropped.
@@ -343,13 +341,13 @@ fn main() {
         // The one-process learner; it builds the agent's fixture (testbench and teachers) too,
         // so that the CPU times compare like with like.
         let one_process = || {
-            let t0 = thread_times();
+            let t0 = thread_cpu();
             let local = teachers::build_teachers(&setup).unwrap();
             let _fixture = Testbench::build(&setup, &local).unwrap();
             in_teachers.store(0, std::sync::atomic::Ordering::Relaxed);
             let o = run::run(&ctx, &spec(iterations), None, &mut |_| {}).unwrap();
             let teaching = in_teachers.load(std::sync::atomic::Ordering::Relaxed) as f64 / 1e9;
-            (o, t0.zip(thread_times()).map(|(a, b)| b.0 - a.0), teaching)
+            (o, t0.zip(thread_cpu()).map(|(a, b)| b - a), teaching)
         };
         let in_fleet = || {
             let agent = AgentSpec {
@@ -373,9 +371,9 @@ fn main() {
                 },
                 out: scratch.join(format!("agent{round}")),
             };
-            let t0 = thread_times();
+            let t0 = thread_cpu();
             let s = fleet::agent::run_agent(&learner, &requests, &agent, &stop).unwrap();
-            (s, t0.zip(thread_times()).map(|(a, b)| b.0 - a.0))
+            (s, t0.zip(thread_cpu()).map(|(a, b)| b - a))
         };
         // Every other round the fleet runs first: the order's own effect (the heap, the
         // caches) cancels out over the rounds.
