@@ -7,7 +7,8 @@
 //! `cargo bench -p broker --bench fleet` (about 5 minutes). Figures:
 //! 1. a demonstration request through the broker: median, mean, p99, max over 5,000 back to back
 //!    and over 1,000 one per 2 ms (a learner's rate: the threads asleep between requests); and
-//!    straight to the teacher, for comparison, interleaved with them;
+//!    straight to the teacher, for comparison, and the same path over plain TCP (the machine's
+//!    floor: [`plain_tcp`]), interleaved with them;
 //! 2. the batch transfer of a 25,000-iteration dataset: records per second;
 //! 3. a learner in the fleet against the same learner in one process, same seed, 25,000
 //!    iterations (`SGIM_BENCH_ITERATIONS`), alternated over 5 rounds (`SGIM_BENCH_ROUNDS`), split
@@ -16,8 +17,13 @@
 //!
 //! `SGIM_BENCH_ZENOH_DIR=DIR` takes the zenoh files from DIR instead of configs/zenoh (to compare
 //! transport settings), `SGIM_BENCH_ONLY_REQUESTS=1` stops after figure 1,
-//! `SGIM_BENCH_ONLY_LEARNER=1` runs figure 3 alone. zenoh's runtimes are the fleet's
+//! `SGIM_BENCH_ONLY_LEARNER=1` runs figure 3 alone, `SGIM_BENCH_TEACHER_LL=1` serves the teachers
+//! on zenoh's low-latency transport (faster back to back, slower one per 2 ms: docs/fleet.md,
+//! "Latency"). zenoh's runtimes are the fleet's
 //! (`fleet::session::FLEET_RUNTIME`) unless `ZENOH_RUNTIME` says otherwise.
+
+#[path = "fleet/plain_tcp.rs"]
+mod plain_tcp;
 
 use agents::algorithm::AlgorithmConfig;
 use agents::run::{self, RunContext, RunSpec};
@@ -102,6 +108,22 @@ fn spawn_role(role: &str, ep: &str, scratch: &Path) -> Role {
 fn serve(role: &str) {
     let ep = std::env::var("SGIM_BENCH_ENDPOINT").unwrap();
     let scratch = PathBuf::from(std::env::var_os("SGIM_BENCH_SCRATCH").unwrap());
+    if let Some(tcp_role) = role.strip_prefix("tcp-") {
+        // Serves until the bench kills it (or a peer hangs up).
+        let r = match tcp_role {
+            "broker" => plain_tcp::serve_broker(&ep),
+            _ => {
+                let setup = Setup::load(&root().join("configs/setups/simulation.toml")).unwrap();
+                let teachers = teachers::build_teachers(&setup).unwrap();
+                plain_tcp::serve_teachers(&ep, &setup.name, &teachers)
+            }
+        };
+        match r {
+            Err(e) if !plain_tcp::is_hang_up(&e) => eprintln!("plain TCP {tcp_role}: {e}"),
+            _ => {}
+        }
+        return;
+    }
     let session;
     let _serving: Box<dyn std::any::Any> = match role {
         "broker" => {
@@ -121,7 +143,18 @@ fn serve(role: &str) {
         "teachers" => {
             let setup = Setup::load(&root().join("configs/setups/simulation.toml")).unwrap();
             let teachers = teachers::build_teachers(&setup).unwrap();
-            session = open("client.json5", vec![], vec![ep]);
+            session = if std::env::var_os("SGIM_BENCH_TEACHER_LL").is_some() {
+                fleet::session::open_low_latency(
+                    &zenoh_dir().join("client.json5"),
+                    &fleet::session::Endpoints {
+                        connect: vec![ep],
+                        ..Default::default()
+                    },
+                )
+                .unwrap()
+            } else {
+                open("client.json5", vec![], vec![ep])
+            };
             Box::new(TeacherServer::start(&session, &setup.name, &teachers).unwrap())
         }
         other => panic!("SGIM_BENCH_ROLE={other}: broker or teachers"),
@@ -162,6 +195,16 @@ impl common::teacher::Teacher for Timed {
     fn repertoire(&self) -> Vec<common::teacher::Demo> {
         self.inner.repertoire()
     }
+}
+
+/// How figure 1 sends a request.
+enum Way {
+    /// To the broker's demo key, as a learner asks.
+    Broker,
+    /// To the teacher's demo key (through the router, not the broker's routing).
+    Teacher,
+    /// The same path over plain TCP ([`plain_tcp`]).
+    PlainTcp,
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -214,9 +257,23 @@ fn main() {
     // machine's load weighs on both alike).
     let mut rng = common::seeded_rng(7);
     let world = setup.world();
+    let tcp_addr = format!(
+        "127.0.0.1:{}",
+        std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port()
+    );
+    let tcp_roles = [
+        spawn_role("tcp-broker", &tcp_addr, &scratch),
+        spawn_role("tcp-teachers", &tcp_addr, &scratch),
+    ];
+    let mut tcp = plain_tcp::Learner::connect(&tcp_addr).unwrap();
     let ways = [
-        ("through the broker", true),
-        ("straight to the teacher", false),
+        ("through the broker", Way::Broker),
+        ("straight to the teacher", Way::Teacher),
+        ("over plain TCP, same path", Way::PlainTcp),
     ];
     // Back to back (the threads stay awake), then as a learner asks: one request per 2 ms of
     // work in between (about an SGIM-PB learner's rate), so that each finds the threads asleep.
@@ -240,7 +297,7 @@ fn main() {
                 .map(|d| rng.random_range(b.low[d]..=b.high[d]))
                 .collect();
             let fleet_name = format!("{}.{name}", setup.name);
-            for (w, (_, via_broker)) in ways.iter().enumerate() {
+            for (w, (_, way)) in ways.iter().enumerate() {
                 let m = Message::DemoRequest(DemoRequest {
                     request_id: i,
                     learner: "bench".into(),
@@ -249,24 +306,26 @@ fn main() {
                     kind: None,
                     teacher: Some(fleet_name.clone()),
                 });
-                let key = if *via_broker {
-                    keys::broker_demo()
-                } else {
-                    keys::teacher_demo(&fleet_name).unwrap()
-                };
                 let busy = Instant::now();
                 while busy.elapsed() < gap {
                     std::hint::spin_loop();
                 }
                 let t = Instant::now();
-                let r = fleet::exchange::ask_polling(
-                    &requests,
-                    &key,
-                    &m,
-                    Duration::from_millis(200),
-                    fleet::agent::DEMO_SPIN,
-                )
-                .unwrap();
+                let ask = |key: &str| {
+                    fleet::exchange::ask_polling(
+                        &requests,
+                        key,
+                        &m,
+                        Duration::from_millis(200),
+                        fleet::agent::DEMO_SPIN,
+                    )
+                    .unwrap()
+                };
+                let r = match way {
+                    Way::Broker => ask(&keys::broker_demo()),
+                    Way::Teacher => ask(&keys::teacher_demo(&fleet_name).unwrap()),
+                    Way::PlainTcp => tcp.ask(&m, fleet::agent::DEMO_SPIN).unwrap(),
+                };
                 let us = t.elapsed().as_secs_f64() * 1e6;
                 assert!(matches!(r, Message::DemoReply(_)), "{r:?}");
                 if i >= n / 11 {
@@ -288,6 +347,7 @@ fn main() {
         }
     }
 
+    drop((tcp, tcp_roles));
     if std::env::var_os("SGIM_BENCH_ONLY_REQUESTS").is_some() {
         return;
     }
