@@ -19,7 +19,8 @@
 //! transport settings), `SGIM_BENCH_ONLY_REQUESTS=1` stops after figure 1,
 //! `SGIM_BENCH_ONLY_LEARNER=1` runs figure 3 alone, `SGIM_BENCH_TEACHER_LL=1` serves the teachers
 //! on zenoh's low-latency transport (faster back to back, slower one per 2 ms: docs/fleet.md,
-//! "Latency"). zenoh's runtimes are the fleet's
+//! "Latency"), `SGIM_BENCH_PUBLISH_EVERY=N` has the fleet agent publish its records every N
+//! iterations (100, as `sgim agent`). zenoh's runtimes are the fleet's
 //! (`fleet::session::FLEET_RUNTIME`) unless `ZENOH_RUNTIME` says otherwise.
 
 #[path = "fleet/plain_tcp.rs"]
@@ -422,7 +423,10 @@ fn main() {
                 live_transfer: false,
                 live_transfer_cost: None,
                 extra_teachers: Vec::new(),
-                publish_every: 100,
+                publish_every: std::env::var("SGIM_BENCH_PUBLISH_EVERY")
+                    .ok()
+                    .and_then(|v| v.parse().ok())
+                    .unwrap_or(100),
                 timeouts: Timeouts::default(),
                 dataset_batch: 2000,
                 record: agents::record::RecordConfig {
