@@ -147,7 +147,7 @@ fn serve(role: &str) {
             session = if std::env::var_os("SGIM_BENCH_TEACHER_LL").is_some() {
                 fleet::session::open_low_latency(
                     &zenoh_dir().join("client.json5"),
-                    &fleet::session::Endpoints {
+                    &Endpoints {
                         connect: vec![ep],
                         ..Default::default()
                     },
@@ -208,6 +208,23 @@ enum Way {
     PlainTcp,
 }
 
+/// A free TCP port on 127.0.0.1.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// The number in environment variable `name`, or `default`.
+fn env_or(name: &str, default: usize) -> usize {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * p).round() as usize]
 }
@@ -217,12 +234,7 @@ fn main() {
     if let Ok(role) = std::env::var("SGIM_BENCH_ROLE") {
         return serve(&role);
     }
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let ep = format!("tcp/127.0.0.1:{port}");
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
     let scratch = std::env::temp_dir().join(format!("sgim-bench-fleet-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&scratch);
     let broker = spawn_role("broker", &ep, &scratch);
@@ -258,14 +270,7 @@ fn main() {
     // machine's load weighs on both alike).
     let mut rng = common::seeded_rng(7);
     let world = setup.world();
-    let tcp_addr = format!(
-        "127.0.0.1:{}",
-        std::net::TcpListener::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port()
-    );
+    let tcp_addr = format!("127.0.0.1:{}", free_port());
     let tcp_roles = [
         spawn_role("tcp-broker", &tcp_addr, &scratch),
         spawn_role("tcp-teachers", &tcp_addr, &scratch),
@@ -382,10 +387,7 @@ fn main() {
     }
     // 3. The same learner in the fleet and in one process, alternated.
     // The paper's run length and the local fleet file's (`SGIM_BENCH_ITERATIONS` for others).
-    let iterations: usize = std::env::var("SGIM_BENCH_ITERATIONS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(25_000);
+    let iterations = env_or("SGIM_BENCH_ITERATIONS", 25_000);
     let stop = AtomicBool::new(false);
     let mut single = Vec::new();
     let mut fleet = Vec::new();
@@ -394,10 +396,7 @@ fn main() {
     let mut net = Vec::new();
     // And the rest of the difference: the fleet agent computing slower or faster (the noise).
     let mut rest = Vec::new();
-    let rounds: usize = std::env::var("SGIM_BENCH_ROUNDS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(5);
+    let rounds = env_or("SGIM_BENCH_ROUNDS", 5);
     for round in 0..rounds {
         // The one-process learner; it builds the agent's fixture (testbench and teachers) too,
         // so that the CPU times compare like with like.
@@ -423,10 +422,7 @@ fn main() {
                 live_transfer: false,
                 live_transfer_cost: None,
                 extra_teachers: Vec::new(),
-                publish_every: std::env::var("SGIM_BENCH_PUBLISH_EVERY")
-                    .ok()
-                    .and_then(|v| v.parse().ok())
-                    .unwrap_or(100),
+                publish_every: env_or("SGIM_BENCH_PUBLISH_EVERY", 100),
                 timeouts: Timeouts::default(),
                 dataset_batch: 2000,
                 record: agents::record::RecordConfig {
