@@ -11,7 +11,8 @@
 //!    floor: [`plain_tcp`]), interleaved with them;
 //! 2. the batch transfer of a 25,000-iteration dataset: records per second;
 //! 3. a learner in the fleet against the same learner in one process, same seed, 25,000
-//!    iterations (`SGIM_BENCH_ITERATIONS`), alternated over 5 rounds (`SGIM_BENCH_ROUNDS`), split
+//!    iterations (`SGIM_BENCH_ITERATIONS`), each run in a process started for it (as `sgim run`
+//!    and `sgim agent` are), alternated over 5 rounds (`SGIM_BENCH_ROUNDS`), split
 //!    into the fleet agent's waiting (less the one-process learner's time in its teachers) and
 //!    the rest (the agent computing slower or faster: the machine's noise, mostly).
 //!
@@ -109,6 +110,12 @@ fn spawn_role(role: &str, ep: &str, scratch: &Path) -> Role {
 fn serve(role: &str) {
     let ep = std::env::var("SGIM_BENCH_ENDPOINT").unwrap();
     let scratch = PathBuf::from(std::env::var_os("SGIM_BENCH_SCRATCH").unwrap());
+    if let Some(kind) = role.strip_prefix("learner-") {
+        let round = env_or("SGIM_BENCH_ROUND", 0);
+        let r = learner_child(kind, round, &ep, &scratch);
+        println!("{}", serde_json::to_string(&r).unwrap());
+        return;
+    }
     if let Some(tcp_role) = role.strip_prefix("tcp-") {
         // Serves until the bench kills it (or a peer hangs up).
         let r = match tcp_role {
@@ -195,6 +202,155 @@ impl common::teacher::Teacher for Timed {
 
     fn repertoire(&self) -> Vec<common::teacher::Demo> {
         self.inner.repertoire()
+    }
+}
+
+/// One learner run of figure 3, as its process reports it.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct LearnerRun {
+    /// The run's wall time (summary.json's `wall_seconds`).
+    wall: f64,
+    /// Time waiting on demonstration requests (the fleet agent's), seconds.
+    waiting: f64,
+    requests: u64,
+    max_us: u64,
+    /// Time in the in-process teachers (the one-process learner's), seconds.
+    teaching: f64,
+    /// The learner thread's CPU time, fixture (teachers, testbench) included; 0 off Linux.
+    cpu: f64,
+    final_error: f64,
+}
+
+/// Runs `kind` (`one-process` or `fleet`) in a process of its own (this bench started again),
+/// and returns what it reports.
+fn learner_run(kind: &str, round: usize, ep: &str, scratch: &Path) -> LearnerRun {
+    let out = Command::new(std::env::current_exe().unwrap())
+        .env("SGIM_BENCH_ROLE", format!("learner-{kind}"))
+        .env("SGIM_BENCH_ENDPOINT", ep)
+        .env("SGIM_BENCH_SCRATCH", scratch)
+        .env("SGIM_BENCH_ROUND", round.to_string())
+        .stderr(Stdio::inherit())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "the {kind} learner failed: {stdout}");
+    serde_json::from_str(stdout.lines().last().unwrap_or_default())
+        .unwrap_or_else(|e| panic!("the {kind} learner's report: {e}: {stdout}"))
+}
+
+/// The child's side of [`learner_run`]: the one-process learner, or the fleet agent with the
+/// broker at `ep`. Both build the same fixture (teachers and testbench), so that their CPU times
+/// compare like with like.
+fn learner_child(kind: &str, round: usize, ep: &str, scratch: &Path) -> LearnerRun {
+    let iterations = env_or("SGIM_BENCH_ITERATIONS", 25_000);
+    let setup_path = root().join("configs/setups/simulation.toml");
+    let setup = Setup::load(&setup_path).unwrap();
+    let t0 = thread_cpu();
+    let cpu = || t0.zip(thread_cpu()).map_or(0.0, |(a, b)| b - a);
+    if kind == "fleet" {
+        let session = open("client.json5", vec![], vec![ep.to_string()]);
+        let requests = fleet::session::open_low_latency(
+            &zenoh_dir().join("client.json5"),
+            &Endpoints {
+                connect: vec![ep.to_string()],
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let agent = AgentSpec {
+            name: format!("bench{round}"),
+            setup: setup_path,
+            algorithm: "SGIM-PB".into(),
+            iterations,
+            seed: 1,
+            evaluate_every: iterations,
+            execution_sample: 5,
+            transfer_from: None,
+            live_transfer: false,
+            live_transfer_cost: None,
+            extra_teachers: Vec::new(),
+            publish_every: env_or("SGIM_BENCH_PUBLISH_EVERY", 100),
+            timeouts: Timeouts::default(),
+            dataset_batch: 2000,
+            record: agents::record::RecordConfig {
+                enabled: false,
+                trace_every: 0,
+            },
+            out: scratch.join(format!("agent{round}")),
+        };
+        let s =
+            fleet::agent::run_agent(&session, &requests, &agent, &AtomicBool::new(false)).unwrap();
+        let asked = &s["fleet"]["requests"];
+        assert_eq!(asked["failed"], 0);
+        return LearnerRun {
+            wall: s["wall_seconds"].as_f64().unwrap(),
+            waiting: asked["total_us"].as_f64().unwrap_or(0.0) / 1e6,
+            requests: asked["requests"].as_u64().unwrap_or(0),
+            max_us: asked["max_us"].as_u64().unwrap_or(0),
+            teaching: 0.0,
+            cpu: cpu(),
+            final_error: s["final_error"]["all"].as_f64().unwrap(),
+        };
+    }
+    let (ctx, in_teachers) = timed_context(&setup);
+    // Through the entry point `sgim run` and the agent both take.
+    let (o, _) = run::run_into_folder_resumable(
+        &scratch.join(format!("one{round}")),
+        &ctx,
+        &spec(iterations),
+        None,
+        Some(&agents::record::RecordConfig {
+            enabled: false,
+            trace_every: 0,
+        }),
+        &mut |_, _| true,
+        None,
+        None,
+    )
+    .unwrap();
+    LearnerRun {
+        wall: o.wall_seconds,
+        waiting: 0.0,
+        requests: 0,
+        max_us: 0,
+        teaching: in_teachers.load(std::sync::atomic::Ordering::Relaxed) as f64 / 1e9,
+        cpu: cpu(),
+        final_error: o.evaluations.last().unwrap().1.all,
+    }
+}
+
+/// A one-process run's context: the setup's teachers, each [`Timed`] into the counter returned,
+/// and its testbench.
+fn timed_context(setup: &Setup) -> (RunContext, Arc<std::sync::atomic::AtomicU64>) {
+    let teachers = teachers::build_teachers(setup).unwrap();
+    let testbench = Arc::new(Testbench::build(setup, &teachers).unwrap());
+    let in_teachers = Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let ctx = RunContext {
+        driver: None,
+        setup: setup.clone(),
+        teachers: teachers
+            .iter()
+            .map(|t| {
+                Arc::new(Timed {
+                    inner: t.clone(),
+                    nanos: in_teachers.clone(),
+                }) as Arc<dyn common::teacher::Teacher>
+            })
+            .collect(),
+        testbench,
+    };
+    (ctx, in_teachers)
+}
+
+/// The SGIM-PB run of figures 2 and 3: seed 1, evaluated at its end only.
+fn spec(iterations: usize) -> RunSpec {
+    RunSpec {
+        algorithm: AlgorithmConfig::resolve("SGIM-PB").unwrap(),
+        run: 0,
+        iterations,
+        seed: 1,
+        evaluate_every: iterations,
+        execution_sample: 5,
     }
 }
 
@@ -358,37 +514,13 @@ fn main() {
         return;
     }
     // 2. The batch transfer of a 25,000-iteration dataset.
-    let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
-    let in_teachers = Arc::new(std::sync::atomic::AtomicU64::new(0));
-    let ctx = RunContext {
-        driver: None,
-        setup: setup.clone(),
-        teachers: teachers
-            .iter()
-            .map(|t| {
-                Arc::new(Timed {
-                    inner: t.clone(),
-                    nanos: in_teachers.clone(),
-                }) as Arc<dyn common::teacher::Teacher>
-            })
-            .collect(),
-        testbench,
-    };
-    let spec = |iterations: usize| RunSpec {
-        algorithm: AlgorithmConfig::resolve("SGIM-PB").unwrap(),
-        run: 0,
-        iterations,
-        seed: 1,
-        evaluate_every: iterations,
-        execution_sample: 5,
-    };
     if !only_learner {
-        batch_transfer(&ctx, &spec(25_000), &learner);
+        batch_transfer(&timed_context(&setup).0, &spec(25_000), &learner);
     }
-    // 3. The same learner in the fleet and in one process, alternated.
-    // The paper's run length and the local fleet file's (`SGIM_BENCH_ITERATIONS` for others).
+    // 3. The same learner in the fleet and in one process, alternated, each run in a process
+    // of its own started for it (as `sgim run` and `sgim agent` are: a learner in a process
+    // that ran others before it carries their heap).
     let iterations = env_or("SGIM_BENCH_ITERATIONS", 25_000);
-    let stop = AtomicBool::new(false);
     let mut single = Vec::new();
     let mut fleet = Vec::new();
     // Per round: the fleet agent's waiting less the one-process learner's time in its teachers,
@@ -398,86 +530,43 @@ fn main() {
     let mut rest = Vec::new();
     let rounds = env_or("SGIM_BENCH_ROUNDS", 5);
     for round in 0..rounds {
-        // The one-process learner; it builds the agent's fixture (testbench and teachers) too,
-        // so that the CPU times compare like with like.
-        let one_process = || {
-            let t0 = thread_cpu();
-            let local = teachers::build_teachers(&setup).unwrap();
-            let _fixture = Testbench::build(&setup, &local).unwrap();
-            in_teachers.store(0, std::sync::atomic::Ordering::Relaxed);
-            let o = run::run(&ctx, &spec(iterations), None, &mut |_| {}).unwrap();
-            let teaching = in_teachers.load(std::sync::atomic::Ordering::Relaxed) as f64 / 1e9;
-            (o, t0.zip(thread_cpu()).map(|(a, b)| b - a), teaching)
-        };
-        let in_fleet = || {
-            let agent = AgentSpec {
-                name: format!("bench{round}"),
-                setup: setup_path.clone(),
-                algorithm: "SGIM-PB".into(),
-                iterations,
-                seed: 1,
-                evaluate_every: iterations,
-                execution_sample: 5,
-                transfer_from: None,
-                live_transfer: false,
-                live_transfer_cost: None,
-                extra_teachers: Vec::new(),
-                publish_every: env_or("SGIM_BENCH_PUBLISH_EVERY", 100),
-                timeouts: Timeouts::default(),
-                dataset_batch: 2000,
-                record: agents::record::RecordConfig {
-                    enabled: false,
-                    trace_every: 0,
-                },
-                out: scratch.join(format!("agent{round}")),
-            };
-            let t0 = thread_cpu();
-            let s = fleet::agent::run_agent(&learner, &requests, &agent, &stop).unwrap();
-            (s, t0.zip(thread_cpu()).map(|(a, b)| b - a))
-        };
-        // Every other round the fleet runs first: the order's own effect (the heap, the
-        // caches) cancels out over the rounds.
-        let ((o, cpu_one, teaching), (s, cpu_fleet)) = if round % 2 == 0 {
-            let a = one_process();
-            (a, in_fleet())
+        // Every other round the fleet runs first: the order's own effect cancels out.
+        let (one, agent) = if round % 2 == 0 {
+            let a = learner_run("one-process", round, &ep, &scratch);
+            (a, learner_run("fleet", round, &ep, &scratch))
         } else {
-            let b = in_fleet();
-            (one_process(), b)
+            let b = learner_run("fleet", round, &ep, &scratch);
+            (learner_run("one-process", round, &ep, &scratch), b)
         };
-        single.push(o.wall_seconds);
-        let asked = &s["fleet"]["requests"];
-        assert_eq!(asked["failed"], 0);
-        let n = asked["requests"].as_u64().unwrap_or(0).max(1);
-        let waiting = asked["total_us"].as_f64().unwrap_or(0.0) / 1e6;
         assert_eq!(
-            s["final_error"]["all"].as_f64().unwrap(),
-            o.evaluations.last().unwrap().1.all,
+            agent.final_error, one.final_error,
             "the fleet agent learns what the one-process learner learns"
         );
-        fleet.push(s["wall_seconds"].as_f64().unwrap());
+        let (waiting, teaching) = (agent.waiting, one.teaching);
+        single.push(one.wall);
+        fleet.push(agent.wall);
         println!(
             "  round {round} ({} first): one process {:.3} s, fleet agent {:.3} s, of which {:.3} s \
-             waiting on {n} requests (mean {:.0} us, max {} us); this thread's CPU (with the \
-             fixture) {}",
+             waiting on {} requests (mean {:.0} us, max {} us); the learner thread's CPU (with \
+             the fixture) {:.3} s and {:.3} s",
             if round % 2 == 0 { "one process" } else { "fleet" },
-            single[round],
-            fleet[round],
+            one.wall,
+            agent.wall,
             waiting,
-            waiting * 1e6 / n as f64,
-            asked["max_us"],
-            match (cpu_one, cpu_fleet) {
-                (Some(a), Some(b)) => format!("{a:.3} s and {b:.3} s"),
-                _ => "unknown".into(),
-            }
+            agent.requests,
+            waiting * 1e6 / agent.requests.max(1) as f64,
+            agent.max_us,
+            one.cpu,
+            agent.cpu,
         );
         println!(
             "    the one-process learner spent {teaching:.3} s in its teachers: the fleet's waiting \
              costs {:.3} s more, {:.1} % of the one-process run",
             waiting - teaching,
-            (waiting - teaching) / single[round] * 100.0
+            (waiting - teaching) / one.wall * 100.0
         );
-        net.push((waiting - teaching) / single[round]);
-        rest.push((fleet[round] - waiting - single[round] + teaching) / single[round]);
+        net.push((waiting - teaching) / one.wall);
+        rest.push((agent.wall - waiting - one.wall + teaching) / one.wall);
     }
     let median = |v: &[f64]| {
         let mut v = v.to_vec();
