@@ -69,6 +69,19 @@ fn open(file: &str, listen: Vec<String>, connect: Vec<String>) -> zenoh::Session
     .unwrap()
 }
 
+/// A client session to `ep` on the low-latency transport, as `sgim agent` opens for its
+/// demonstration requests.
+fn open_low_latency(ep: &str) -> zenoh::Session {
+    fleet::session::open_low_latency(
+        &zenoh_dir().join("client.json5"),
+        &Endpoints {
+            connect: vec![ep.to_string()],
+            ..Default::default()
+        },
+    )
+    .unwrap()
+}
+
 /// This thread's CPU time (seconds), from /proc/thread-self/schedstat: what tells a fleet
 /// agent's extra time spent working from its time asleep on its requests. `None` off Linux.
 fn thread_cpu() -> Option<f64> {
@@ -152,14 +165,7 @@ fn serve(role: &str) {
             let setup = Setup::load(&root().join("configs/setups/simulation.toml")).unwrap();
             let teachers = teachers::build_teachers(&setup).unwrap();
             session = if std::env::var_os("SGIM_BENCH_TEACHER_LL").is_some() {
-                fleet::session::open_low_latency(
-                    &zenoh_dir().join("client.json5"),
-                    &Endpoints {
-                        connect: vec![ep],
-                        ..Default::default()
-                    },
-                )
-                .unwrap()
+                open_low_latency(&ep)
             } else {
                 open("client.json5", vec![], vec![ep])
             };
@@ -249,14 +255,7 @@ fn learner_child(kind: &str, round: usize, ep: &str, scratch: &Path) -> LearnerR
     let cpu = || t0.zip(thread_cpu()).map_or(0.0, |(a, b)| b - a);
     if kind == "fleet" {
         let session = open("client.json5", vec![], vec![ep.to_string()]);
-        let requests = fleet::session::open_low_latency(
-            &zenoh_dir().join("client.json5"),
-            &Endpoints {
-                connect: vec![ep.to_string()],
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let requests = open_low_latency(ep);
         let agent = AgentSpec {
             name: format!("bench{round}"),
             setup: setup_path,
@@ -401,14 +400,7 @@ fn main() {
     let learner = open("client.json5", vec![], vec![ep.clone()]);
     // A learner's demonstration requests go on a low-latency session of their own, as
     // `sgim agent` opens it, and are polled for as a learner does.
-    let requests = fleet::session::open_low_latency(
-        &zenoh_dir().join("client.json5"),
-        &Endpoints {
-            connect: vec![ep.clone()],
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let requests = open_low_latency(&ep);
     let t = Instant::now();
     while fleet::launch::live_teachers(&learner)
         .unwrap_or_default()
