@@ -298,9 +298,11 @@ impl InterestMap {
         } else {
             let mut t = rng.random::<f64>() * total;
             let picked = entries().find(|e| {
-                let hit = t < e.3;
-                t -= if hit { 0.0 } else { e.3 };
-                hit
+                if t < e.3 {
+                    return true;
+                }
+                t -= e.3;
+                false
             });
             // Past the end only by rounding: the last entry.
             picked.or_else(|| entries().last())?

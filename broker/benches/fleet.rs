@@ -69,6 +69,20 @@ fn open(file: &str, listen: Vec<String>, connect: Vec<String>) -> zenoh::Session
     .unwrap()
 }
 
+/// The setup every part of the bench runs, as `sgim fleet` runs configs/fleet/local.toml's
+/// right arm: its file and the setup.
+fn simulation() -> (PathBuf, Setup) {
+    let path = root().join("configs/setups/simulation.toml");
+    let setup = Setup::load(&path).unwrap();
+    (path, setup)
+}
+
+/// No run.mcap: the bench measures learning, not recording.
+const NO_RECORD: agents::record::RecordConfig = agents::record::RecordConfig {
+    enabled: false,
+    trace_every: 0,
+};
+
 /// A client session to `ep` on the low-latency transport, as `sgim agent` opens for its
 /// demonstration requests.
 fn open_low_latency(ep: &str) -> zenoh::Session {
@@ -134,7 +148,7 @@ fn serve(role: &str) {
         let r = match tcp_role {
             "broker" => plain_tcp::serve_broker(&ep),
             _ => {
-                let setup = Setup::load(&root().join("configs/setups/simulation.toml")).unwrap();
+                let (_, setup) = simulation();
                 let teachers = teachers::build_teachers(&setup).unwrap();
                 plain_tcp::serve_teachers(&ep, &setup.name, &teachers)
             }
@@ -162,7 +176,7 @@ fn serve(role: &str) {
             )
         }
         "teachers" => {
-            let setup = Setup::load(&root().join("configs/setups/simulation.toml")).unwrap();
+            let (_, setup) = simulation();
             let teachers = teachers::build_teachers(&setup).unwrap();
             session = if std::env::var_os("SGIM_BENCH_TEACHER_LL").is_some() {
                 open_low_latency(&ep)
@@ -249,8 +263,7 @@ fn learner_run(kind: &str, round: usize, ep: &str, scratch: &Path) -> LearnerRun
 /// compare like with like.
 fn learner_child(kind: &str, round: usize, ep: &str, scratch: &Path) -> LearnerRun {
     let iterations = env_or("SGIM_BENCH_ITERATIONS", 25_000);
-    let setup_path = root().join("configs/setups/simulation.toml");
-    let setup = Setup::load(&setup_path).unwrap();
+    let (setup_path, setup) = simulation();
     let t0 = thread_cpu();
     let cpu = || t0.zip(thread_cpu()).map_or(0.0, |(a, b)| b - a);
     if kind == "fleet" {
@@ -271,10 +284,7 @@ fn learner_child(kind: &str, round: usize, ep: &str, scratch: &Path) -> LearnerR
             publish_every: env_or("SGIM_BENCH_PUBLISH_EVERY", 100),
             timeouts: Timeouts::default(),
             dataset_batch: 2000,
-            record: agents::record::RecordConfig {
-                enabled: false,
-                trace_every: 0,
-            },
+            record: NO_RECORD,
             out: scratch.join(format!("agent{round}")),
         };
         let s =
@@ -298,10 +308,7 @@ fn learner_child(kind: &str, round: usize, ep: &str, scratch: &Path) -> LearnerR
         &ctx,
         &spec(iterations),
         None,
-        Some(&agents::record::RecordConfig {
-            enabled: false,
-            trace_every: 0,
-        }),
+        Some(&NO_RECORD),
         &mut |_, _| true,
         None,
         None,
@@ -394,8 +401,7 @@ fn main() {
     let _ = std::fs::remove_dir_all(&scratch);
     let broker = spawn_role("broker", &ep, &scratch);
     let teacher_process = spawn_role("teachers", &ep, &scratch);
-    let setup_path = root().join("configs/setups/simulation.toml");
-    let setup = Setup::load(&setup_path).unwrap();
+    let (_, setup) = simulation();
     let teachers = teachers::build_teachers(&setup).unwrap();
     let learner = open("client.json5", vec![], vec![ep.clone()]);
     // A learner's demonstration requests go on a low-latency session of their own, as
