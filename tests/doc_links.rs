@@ -505,5 +505,8 @@ fn links_are_found_outside_code_only() {
         normalise(Path::new("docs/../README.md")),
         Some(PathBuf::from("README.md"))
     );
-    assert_eq!(normalise(Path::new("../shared/DESIGN.md")), None);
+    assert_eq!(
+        normalise(Path::new("../beside-the-checkout/notes.md")),
+        None
+    );
 }
