@@ -77,3 +77,16 @@ fn main() -> ExitCode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    /// clap's own checks of the command line's definition (conflicting names, defaults that do
+    /// not parse, required arguments with defaults...), which otherwise fail only when a user
+    /// reaches the faulty subcommand.
+    #[test]
+    fn the_command_line_is_well_defined() {
+        super::Cli::command().debug_assert();
+    }
+}

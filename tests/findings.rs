@@ -1,15 +1,14 @@
-//! The paper's robust findings at a small scale, with fixed seeds (DESIGN.md section 4). Only what
+//! The paper's robust findings at a small scale, with fixed seeds (docs/design.md#the-papers-findings). Only what
 //! held for every seed tried: 10 of 10 runs of configs/experiments/paper-simulation.toml at 8,000
 //! iterations (see README, "What it shows").
 
-use agents::algorithm::AlgorithmConfig;
-use agents::run::{self, RunContext, RunSpec};
-use agents::testbench::Testbench;
+use agents::{AlgorithmConfig, Testbench};
 use common::{Setup, Space};
+use runner::{Run, RunContext, RunOutput, RunSpec};
 use std::path::Path;
 use std::sync::Arc;
 
-fn error(out: &run::RunOutput, space: Option<Space>) -> f64 {
+fn error(out: &RunOutput, space: Option<Space>) -> f64 {
     let e = &out.evaluations.last().unwrap().1;
     match space {
         None => e.all,
@@ -33,14 +32,14 @@ fn sgim_pb_ends_lowest_and_random_actions_never_reach_the_complex_spaces() {
     for seed in [1, 2] {
         let go = |name: &str| {
             let spec = RunSpec {
-                algorithm: AlgorithmConfig::resolve(name).unwrap(),
+                algorithm: AlgorithmConfig::shipped(name).unwrap(),
                 run: 0,
                 iterations: 8000,
                 seed,
                 evaluate_every: 8000,
                 execution_sample: 0,
             };
-            run::run(&ctx, &spec, None, &mut |_| {}).unwrap()
+            Run::new(&ctx, &spec).execute().unwrap().output
         };
         let (pb, acts, impb, random) = (
             go("SGIM-PB"),

@@ -1,6 +1,6 @@
 //! The algorithms of the paper as configurations of one learner (never separate code paths):
 //! which strategies it has, which teachers it may ask, how it chooses goals and strategies, and the
-//! learner's parameters (DESIGN.md, section 2).
+//! learner's parameters (docs/design.md#the-learner).
 //!
 //! The shipped algorithms are configs/algorithms/*.toml, compiled into the binary so that
 //! `--algorithm SGIM-PB` works from any folder; a path to a TOML file of the same form works too.
@@ -50,7 +50,7 @@ impl Default for Costs {
     }
 }
 
-/// The learner's parameters; defaults from DESIGN.md section 2.
+/// The learner's parameters; their defaults and why: docs/design.md#learner-parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LearnerParams {
@@ -169,32 +169,33 @@ pub const SHIPPED: &[(&str, &str)] = &[
 ];
 
 impl AlgorithmConfig {
-    /// A shipped algorithm by name (case-insensitive), or an algorithm file's path.
-    pub fn resolve(name_or_path: &str) -> Result<AlgorithmConfig, ConfigError> {
-        if let Some((n, text)) = SHIPPED
-            .iter()
-            .find(|(n, _)| n.eq_ignore_ascii_case(name_or_path))
-        {
-            let file = PathBuf::from(format!("configs/algorithms/{n} (built in)"));
-            let a: AlgorithmConfig = config::parse_toml(&file, text)?;
-            a.validate(&file)?;
-            return Ok(a);
-        }
-        let path = Path::new(name_or_path);
-        if path.extension().is_some_and(|e| e == "toml") {
-            let a: AlgorithmConfig = config::load_toml(path)?;
-            a.validate(path)?;
-            return Ok(a);
-        }
-        let known: Vec<&str> = SHIPPED.iter().map(|(n, _)| *n).collect();
-        Err(ConfigError::invalid(
-            "--algorithm",
-            "name",
-            format!(
-                "unknown algorithm `{name_or_path}`: one of {} or a .toml file",
-                known.join(", ")
+    /// A shipped algorithm by name (case-insensitive). Reading an algorithm file is the
+    /// caller's (`runner::algorithm_file`): this crate does no I/O.
+    pub fn shipped(name: &str) -> Result<AlgorithmConfig, ConfigError> {
+        match SHIPPED.iter().find(|(n, _)| n.eq_ignore_ascii_case(name)) {
+            Some((n, text)) => AlgorithmConfig::from_toml(
+                &PathBuf::from(format!("configs/algorithms/{n} (built in)")),
+                text,
             ),
-        ))
+            None => {
+                let known: Vec<&str> = SHIPPED.iter().map(|(n, _)| *n).collect();
+                Err(ConfigError::invalid(
+                    name,
+                    "algorithm",
+                    format!(
+                        "unknown algorithm `{name}`: one of {} or a .toml file",
+                        known.join(", ")
+                    ),
+                ))
+            }
+        }
+    }
+
+    /// An algorithm file's text, parsed and validated (`file` names it in errors).
+    pub fn from_toml(file: &Path, text: &str) -> Result<AlgorithmConfig, ConfigError> {
+        let a: AlgorithmConfig = config::parse_toml(file, text)?;
+        a.validate(file)?;
+        Ok(a)
     }
 
     pub fn validate(&self, file: &Path) -> Result<(), ConfigError> {

@@ -14,12 +14,12 @@ use std::collections::BTreeMap;
 
 /// Mean errors: over every goal, and per space.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Errors {
+pub struct MeanErrors {
     pub all: f64,
     pub per_space: Vec<(Space, f64)>,
 }
 
-fn summarise(errors: &[(Space, f64)]) -> Errors {
+fn summarise(errors: &[(Space, f64)]) -> MeanErrors {
     let mut per: BTreeMap<Space, (f64, usize)> = BTreeMap::new();
     for (s, e) in errors {
         let x = per.entry(*s).or_default();
@@ -27,7 +27,7 @@ fn summarise(errors: &[(Space, f64)]) -> Errors {
         x.1 += 1;
     }
     let n = errors.len().max(1) as f64;
-    Errors {
+    MeanErrors {
         all: errors.iter().map(|e| e.1).sum::<f64>() / n,
         per_space: per
             .into_iter()
@@ -37,7 +37,7 @@ fn summarise(errors: &[(Space, f64)]) -> Errors {
 }
 
 /// The coverage error of every goal.
-pub fn coverage<'a>(learner: &Learner, goals: impl IntoIterator<Item = &'a Goal>) -> Errors {
+pub fn coverage<'a>(learner: &Learner, goals: impl IntoIterator<Item = &'a Goal>) -> MeanErrors {
     let d_thres = learner.config().params.d_thres;
     let errs: Vec<(Space, f64)> = goals
         .into_iter()
@@ -55,7 +55,7 @@ pub fn execution<'a>(
     learner: &Learner,
     goals: impl IntoIterator<Item = &'a Goal>,
     rng: &mut common::Rng,
-) -> Errors {
+) -> MeanErrors {
     let d_thres = learner.config().params.d_thres;
     let world = learner.world();
     let errs: Vec<(Space, f64)> = goals

@@ -5,6 +5,7 @@
 //! by roulette wheel on interest, with a uniform floor so that nothing starves; the goal is uniform
 //! in the region.
 
+use crate::error::StateError;
 use common::outcome::MAX_DIMS;
 use common::Space;
 use rand::Rng;
@@ -114,8 +115,13 @@ impl SpaceMap {
 
     /// Checks a map read from a checkpoint: children after their parent (no cycle), every
     /// region in exactly one leaf, strategies and values in range.
-    fn check(&self, n_strategies: usize) -> Result<(), String> {
-        let bad = |what: &str| Err(format!("the interest map of {}: {what}", self.space));
+    fn check(&self, n_strategies: usize) -> Result<(), StateError> {
+        let bad = |problem: &'static str| {
+            Err(StateError::Regions {
+                space: self.space,
+                problem,
+            })
+        };
         if self.nodes.is_empty() || self.regions.is_empty() {
             return bad("no region");
         }
@@ -318,25 +324,23 @@ impl InterestMap {
     /// Replaces this map's regions and points with those of `saved` (a checkpoint's), after
     /// checking that it is a map of the same spaces, strategies and parameters and that its trees
     /// are well formed (no panic nor endless walk on a bad file).
-    pub fn restore(&mut self, saved: InterestMap) -> Result<(), String> {
+    pub fn restore(&mut self, saved: InterestMap) -> Result<(), StateError> {
         if saved.allowed != self.allowed || saved.n_strategies != self.n_strategies {
-            return Err("its strategies per space differ from this learner's".into());
+            return Err(StateError::Strategies);
         }
         if saved.window != self.window
             || saved.split != self.split
             || saved.uniform.to_bits() != self.uniform.to_bits()
             || saved.min_width.to_bits() != self.min_width.to_bits()
         {
-            return Err(
-                "its window, split or uniform parameters differ from this learner's".into(),
-            );
+            return Err(StateError::MapParameters);
         }
         if saved.maps.len() != self.maps.len() {
-            return Err("its spaces differ from this learner's".into());
+            return Err(StateError::Spaces);
         }
         for (a, b) in saved.maps.iter().zip(&self.maps) {
             if a.space != b.space || a.dims != b.dims {
-                return Err("its spaces differ from this learner's".into());
+                return Err(StateError::Spaces);
             }
             a.check(self.n_strategies)?;
         }

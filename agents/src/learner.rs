@@ -10,57 +10,23 @@
 
 use crate::algorithm::{AlgorithmConfig, ChoiceMode, LearnerParams};
 use crate::competence::{competence, interest};
+use crate::error::LearnerError;
+use crate::error::StateError;
 use crate::interest_map::{Choice, InterestMap};
 use crate::inverse_model::{inverse, Plan};
-use crate::memory::{best, Memory};
-use crate::strategy::{strategies, Strategy, StrategyError, StrategyKind};
+use crate::memory::Memory;
+use crate::memory::ProcedureRecord;
+use crate::stats::LearnerStats;
+use crate::strategy::{
+    autonomous_action, autonomous_procedure, mimic_action, mimic_procedure, strategies, Attempt,
+    Explorer, Strategy, StrategyKind,
+};
 use common::driver::{DriverError, RobotDriver, SimulatedDriver};
 use common::outcome::{Bounds, N_SPACES};
-use common::teacher::{Demo, Procedure, Teacher, TeacherError, TeacherKind};
-use common::{Action, Episode, Outcomes, Space, World, WorldError};
-use nalgebra::{DMatrix, DVector};
-use rand::Rng;
-use rand_distr::{Distribution, Normal};
-use std::collections::BTreeMap;
+use common::teacher::{Demo, Procedure, Teacher, TeacherKind};
+use common::RngState;
+use common::{Action, Episode, Outcomes, Space, World};
 use std::sync::Arc;
-use thiserror::Error;
-
-#[derive(Debug, Error)]
-pub enum LearnerError {
-    #[error(transparent)]
-    Strategy(#[from] StrategyError),
-    #[error("algorithm {0} needs a transferred procedure dataset (--transfer FILE)")]
-    TransferMissing(String),
-    #[error("algorithm {0} does not use a transferred dataset (only SGIM-TL-like algorithms do)")]
-    TransferUnused(String),
-    #[error("the world refused an action: {0}")]
-    World(#[from] WorldError),
-    #[error("teacher {teacher}: {source}")]
-    Teacher {
-        teacher: String,
-        #[source]
-        source: TeacherError,
-    },
-    #[error("algorithm {0} has no strategy for any of this setup's spaces")]
-    NoStrategy(String),
-    #[error("robot driver: {0}")]
-    Driver(DriverError),
-}
-
-/// A driver's world refusal is the world's (as when the learner called the world itself); any
-/// other driver error is the driver's.
-impl From<DriverError> for LearnerError {
-    fn from(e: DriverError) -> Self {
-        match e {
-            DriverError::World(w) => LearnerError::World(w),
-            other => LearnerError::Driver(other),
-        }
-    }
-}
-
-/// A transferred procedure record (SGIM-TL): a procedure, the length of the action it became on
-/// the robot that carried it out, and what it reached.
-pub use crate::memory::ProcedureRecord as TransferRecord;
 
 /// What one episode did.
 #[derive(Debug, Clone)]
@@ -80,21 +46,11 @@ pub struct EpisodeReport {
     pub driver_failed: Option<DriverError>,
 }
 
-/// Counters a run reports.
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct LearnerStats {
-    pub teacher_requests: BTreeMap<String, usize>,
-    pub teacher_failures: BTreeMap<String, usize>,
-    pub transferred_procedures: usize,
-    /// Actions the driver cancelled, by kind of error ("refused", "timeout").
-    pub driver_failures: BTreeMap<String, usize>,
-}
-
 pub struct Learner {
     world: World,
     driver: Box<dyn RobotDriver>,
     config: AlgorithmConfig,
-    p: LearnerParams,
+    params: LearnerParams,
     rng: common::Rng,
     memory: Memory,
     strategies: Vec<Strategy>,
@@ -108,9 +64,9 @@ pub struct Learner {
 /// its iteration, generator, counters, memory and interest map. Its world, driver, strategies
 /// and teachers come from the run's setup and algorithm again.
 #[derive(serde::Serialize)]
-pub(crate) struct LearnerStateRef<'a> {
+pub struct LearnerStateRef<'a> {
     iteration: usize,
-    rng: crate::checkpoint::RngState,
+    rng: RngState,
     stats: &'a LearnerStats,
     memory: crate::memory::MemoryRef<'a>,
     map: &'a InterestMap,
@@ -120,7 +76,7 @@ pub(crate) struct LearnerStateRef<'a> {
 #[derive(serde::Deserialize)]
 pub struct LearnerState {
     iteration: usize,
-    rng: crate::checkpoint::RngState,
+    rng: RngState,
     stats: LearnerStats,
     memory: crate::memory::MemoryState,
     map: InterestMap,
@@ -136,10 +92,6 @@ fn all_bounds(world: &World) -> [Bounds; N_SPACES] {
     Space::ALL.map(|s| world.bounds(s))
 }
 
-fn clamp_unit(v: f64) -> f64 {
-    v.clamp(-1.0, 1.0)
-}
-
 impl Learner {
     /// A learner of `config` in `world`, with the setup's `teachers` (it keeps those its algorithm
     /// may ask) and, for SGIM-TL, a transferred dataset. Its actions run on the simulator of
@@ -148,7 +100,7 @@ impl Learner {
         world: World,
         config: AlgorithmConfig,
         teachers: &[Arc<dyn Teacher>],
-        transfer: Option<&[TransferRecord]>,
+        transfer: Option<&[ProcedureRecord]>,
         seed: u64,
     ) -> Result<Learner, LearnerError> {
         let driver = Box::new(SimulatedDriver::new(world.clone()));
@@ -161,7 +113,7 @@ impl Learner {
         world: World,
         config: AlgorithmConfig,
         teachers: &[Arc<dyn Teacher>],
-        transfer: Option<&[TransferRecord]>,
+        transfer: Option<&[ProcedureRecord]>,
         seed: u64,
         driver: Box<dyn RobotDriver>,
     ) -> Result<Learner, LearnerError> {
@@ -174,13 +126,19 @@ impl Learner {
         if !config.preload_action_teachers && !allowed.iter().any(|a| a.iter().any(|&x| x)) {
             return Err(LearnerError::NoStrategy(config.name.clone()));
         }
-        let p = config.params;
-        let map = InterestMap::new(world.spaces(), allowed, p.window, p.split, p.uniform);
+        let params = config.params;
+        let map = InterestMap::new(
+            world.spaces(),
+            allowed,
+            params.window,
+            params.split,
+            params.uniform,
+        );
         let mut learner = Learner {
-            memory: Memory::new(all_bounds(&world), p.gamma),
+            memory: Memory::new(all_bounds(&world), params.gamma),
             world,
             driver,
-            p,
+            params,
             rng: common::seeded_rng(seed),
             strategies,
             teachers: chosen,
@@ -267,16 +225,17 @@ impl Learner {
         &self.config
     }
 
-    /// Whether the learner learns at all (the Teachers baseline does not).
-    pub fn learns(&self) -> bool {
+    /// Whether the learner explores at all: the Teachers baseline only holds its action
+    /// teachers' demonstrations, and its episodes do nothing.
+    pub fn explores(&self) -> bool {
         !self.config.preload_action_teachers
     }
 
     /// What a checkpoint keeps of this learner.
-    pub(crate) fn state(&self) -> LearnerStateRef<'_> {
+    pub fn state(&self) -> LearnerStateRef<'_> {
         LearnerStateRef {
             iteration: self.iteration,
-            rng: crate::checkpoint::RngState::of(&self.rng),
+            rng: RngState::of(&self.rng),
             stats: &self.stats,
             memory: self.memory.state(),
             map: &self.map,
@@ -287,13 +246,13 @@ impl Learner {
     /// algorithm, teachers, transferred dataset), takes its iteration, generator, counters,
     /// memory (its transferred records stay its own) and interest map. An error says what does
     /// not fit, and leaves the learner as it was or partly restored: do not use it then.
-    pub fn restore(&mut self, state: LearnerState) -> Result<(), String> {
+    pub fn restore(&mut self, state: LearnerState) -> Result<(), StateError> {
         let transferred = self.stats.transferred_procedures;
         if state.stats.transferred_procedures != transferred {
-            return Err(format!(
-                "it was given {} transferred procedures, this run {transferred}",
-                state.stats.transferred_procedures
-            ));
+            return Err(StateError::TransferredCount {
+                saved: state.stats.transferred_procedures,
+                this: transferred,
+            });
         }
         self.map.restore(state.map)?;
         self.memory
@@ -306,12 +265,18 @@ impl Learner {
 
     /// M(goal), exploiting the memory.
     pub fn inverse(&self, space: Space, goal: &[f64]) -> Option<Plan> {
-        inverse(&self.memory, space, goal, self.p.k, self.p.max_depth)
+        inverse(
+            &self.memory,
+            space,
+            goal,
+            self.params.k,
+            self.params.max_depth,
+        )
     }
 
     /// One episode. `None` for a learner that does not learn.
     pub fn step(&mut self) -> Result<Option<EpisodeReport>, LearnerError> {
-        if !self.learns() {
+        if !self.explores() {
             self.iteration += 1;
             return Ok(None);
         }
@@ -328,7 +293,14 @@ impl Learner {
         } = choice;
         let bounds = self.world.bounds(space);
         let goal = bounds.denormalise(&goal_n)[..space.dims()].to_vec();
-        let (action, procedure, used, failed) = self.build_action(space, &goal, strategy)?;
+        let (
+            Attempt {
+                action,
+                procedure,
+                teacher_failed,
+            },
+            used,
+        ) = self.attempt(space, &goal, strategy)?;
         let (episode, driver_failed) = match self.run_action(&action)? {
             Ok(ep) => (ep, None),
             // The robot cancelled this action: it reached nothing, which is learnt like a
@@ -341,7 +313,7 @@ impl Learner {
             space,
             goal,
             strategy: used.unwrap_or(strategy),
-            teacher_failed: failed,
+            teacher_failed,
             action,
             procedure,
             episode,
@@ -371,255 +343,49 @@ impl Learner {
         }
     }
 
-    /// The action of an episode, the procedure behind it if any, the strategy really used
-    /// (`None`: no strategy to credit) and the teacher whose request failed, if one did.
-    #[allow(clippy::type_complexity)]
-    fn build_action(
+    /// The episode's attempt by the chosen strategy, and the strategy really used (`None`: no
+    /// strategy to credit, when a failed teacher request fell back to a learner without
+    /// autonomous action exploration).
+    fn attempt(
         &mut self,
         space: Space,
         goal: &[f64],
         strategy: usize,
-    ) -> Result<(Action, Option<Procedure>, Option<usize>, Option<String>), LearnerError> {
-        let kind = self.strategies[strategy].kind;
-        let demo = match kind {
+    ) -> Result<(Attempt, Option<usize>), LearnerError> {
+        let st = &self.strategies[strategy];
+        let teacher = match st.kind {
+            StrategyKind::MimicAction(t) | StrategyKind::MimicProcedure(t) => {
+                Some((&self.teachers[t], st.name.as_str()))
+            }
+            _ => None,
+        };
+        let mut explorer = Explorer {
+            world: &self.world,
+            memory: &self.memory,
+            params: &self.params,
+            rng: &mut self.rng,
+            use_transferred: self.config.transfer,
+            teacher,
+            stats: &mut self.stats,
+        };
+        let attempt = match st.kind {
             StrategyKind::AutonomousAction => {
-                return Ok((
-                    self.goal_directed_action(space, goal),
-                    None,
-                    Some(strategy),
-                    None,
-                ))
+                autonomous_action::attempt(&mut explorer, space, goal)
             }
             StrategyKind::AutonomousProcedure => {
-                let proc_ = self.goal_directed_procedure(space, goal);
-                let action = self.carry_out(&proc_);
-                return Ok((action, Some(proc_), Some(strategy), None));
+                autonomous_procedure::attempt(&mut explorer, space, goal)
             }
-            StrategyKind::MimicAction(t) | StrategyKind::MimicProcedure(t) => {
-                let teacher = self.teachers[t].clone();
-                let name = teacher.info().name.clone();
-                *self.stats.teacher_requests.entry(name.clone()).or_default() += 1;
-                match teacher.demonstrate(space, goal) {
-                    Ok(d) => d,
-                    Err(_) => {
-                        // A failed request earns the teacher no interest: explore alone instead.
-                        *self.stats.teacher_failures.entry(name.clone()).or_default() += 1;
-                        let fallback = self
-                            .strategies
-                            .iter()
-                            .position(|s| s.kind == StrategyKind::AutonomousAction);
-                        return Ok((
-                            self.goal_directed_action(space, goal),
-                            None,
-                            fallback,
-                            Some(name),
-                        ));
-                    }
-                }
-            }
+            StrategyKind::MimicAction(_) => mimic_action::attempt(&mut explorer, space, goal),
+            StrategyKind::MimicProcedure(_) => mimic_procedure::attempt(&mut explorer, space, goal),
+        }?;
+        let used = match attempt.teacher_failed {
+            None => Some(strategy),
+            Some(_) => self
+                .strategies
+                .iter()
+                .position(|s| s.kind == StrategyKind::AutonomousAction),
         };
-        match demo {
-            Demo::Action { action, .. } if action.dim() == self.world.primitive_dim() => {
-                let noisy = self.perturb_action(&action, self.p.mimic_action_noise);
-                Ok((noisy, None, Some(strategy), None))
-            }
-            Demo::Procedure { procedure, .. } => {
-                let noisy = self.perturb_procedure(&procedure, self.p.mimic_procedure_noise);
-                let action = self.carry_out(&noisy);
-                Ok((action, Some(noisy), Some(strategy), None))
-            }
-            Demo::Action { action, .. } => Err(LearnerError::Teacher {
-                teacher: self.strategies[strategy].name.clone(),
-                source: TeacherError::Unavailable {
-                    teacher: self.strategies[strategy].name.clone(),
-                    reason: format!(
-                        "demonstrated primitives of {} parameters, this robot's have {}",
-                        action.dim(),
-                        self.world.primitive_dim()
-                    ),
-                },
-            }),
-        }
-    }
-
-    fn p_random(&self, nearest: Option<f64>) -> f64 {
-        nearest.map_or(1.0, |d| {
-            (d / self.p.p_random_distance).clamp(self.p.p_random_min, 1.0)
-        })
-    }
-
-    fn random_action(&mut self, max_len: usize) -> Action {
-        let dim = self.world.primitive_dim();
-        let len = self.rng.random_range(1..=max_len.max(1));
-        let params: Vec<f64> = (0..len * dim)
-            .map(|_| self.rng.random_range(-1.0..=1.0))
-            .collect();
-        Action::new(dim, params).expect("random parameters are whole primitives within [-1, 1]")
-    }
-
-    fn perturb_action(&mut self, a: &Action, sigma: f64) -> Action {
-        if sigma <= 0.0 {
-            return a.clone();
-        }
-        let n = Normal::new(0.0, sigma).expect("sigma is validated finite and > 0");
-        let params: Vec<f64> = a
-            .params()
-            .iter()
-            .map(|v| clamp_unit(v + n.sample(&mut self.rng)))
-            .collect();
-        Action::new(a.dim(), params).expect("clamped parameters stay valid")
-    }
-
-    /// Goal-directed action optimisation: a random action with probability p_random, else local
-    /// regression around the nearest actions of the best length.
-    fn goal_directed_action(&mut self, space: Space, goal: &[f64]) -> Action {
-        let p = self.p_random(self.memory.nearest_distance(space, goal));
-        if self.rng.random::<f64>() < p {
-            return self.random_action(self.p.random_length_max);
-        }
-        let cands = self.memory.nearest_actions(space, goal, self.p.k);
-        let Some(b) = best(&cands) else {
-            return self.random_action(self.p.random_length_max);
-        };
-        let len = self.memory.record(b.id).len;
-        let same: Vec<_> = cands
-            .iter()
-            .filter(|c| self.memory.record(c.id).len == len)
-            .copied()
-            .collect();
-        let base = if self.p.regression && same.len() > space.dims() + 1 {
-            self.regress(space, goal, &same)
-                .unwrap_or_else(|| self.memory.action_of(self.memory.record(b.id)))
-        } else {
-            self.memory.action_of(self.memory.record(b.id))
-        };
-        self.perturb_action(&base, self.p.action_noise)
-    }
-
-    /// Weighted linear regression from the neighbours' normalised outcomes to their parameters,
-    /// evaluated at the goal (weights 1 / (d + 0.01)).
-    fn regress(
-        &self,
-        space: Space,
-        goal: &[f64],
-        cands: &[crate::memory::Candidate],
-    ) -> Option<Action> {
-        let d = space.dims();
-        let rec0 = self.memory.record(cands[0].id);
-        let a0 = self.memory.action_of(rec0);
-        let (n, m) = (cands.len(), a0.params().len());
-        let mut x = DMatrix::<f64>::zeros(n, d + 1);
-        let mut y = DMatrix::<f64>::zeros(n, m);
-        for (i, c) in cands.iter().enumerate() {
-            let r = self.memory.record(c.id);
-            let on = c.outcome;
-            let w = (1.0 / (c.distance + 0.01)).sqrt();
-            x[(i, 0)] = w;
-            for j in 0..d {
-                x[(i, j + 1)] = w * on[j];
-            }
-            let a = self.memory.action_of(r);
-            for (k, v) in a.params().iter().enumerate() {
-                y[(i, k)] = w * v;
-            }
-        }
-        // Ridge-regularised normal equations: neighbours often lie on a line.
-        let xt = x.transpose();
-        let mut xtx = &xt * &x;
-        for j in 0..=d {
-            xtx[(j, j)] += 1e-3;
-        }
-        let beta = xtx.cholesky()?.solve(&(&xt * &y));
-        let gn = self.memory.normalise(space, goal);
-        let mut q = DVector::<f64>::zeros(d + 1);
-        q[0] = 1.0;
-        for j in 0..d {
-            q[j + 1] = gn[j];
-        }
-        let pred = beta.transpose() * q;
-        let params: Vec<f64> = pred
-            .iter()
-            .map(|v| if v.is_finite() { clamp_unit(*v) } else { 0.0 })
-            .collect();
-        Action::new(a0.dim(), params).ok()
-    }
-
-    fn random_procedure(&mut self) -> Procedure {
-        let spaces = self.world.spaces();
-        let s1 = spaces[self.rng.random_range(0..spaces.len())];
-        let s2 = spaces[self.rng.random_range(0..spaces.len())];
-        let mut goal_in = |s: Space| -> Vec<f64> {
-            let n: Vec<f64> = (0..s.dims())
-                .map(|_| self.rng.random_range(0.0..1.0))
-                .collect();
-            self.world.bounds(s).denormalise(&n)[..s.dims()].to_vec()
-        };
-        let g1 = goal_in(s1);
-        let g2 = goal_in(s2);
-        Procedure {
-            spaces: [s1, s2],
-            subgoals: [g1, g2],
-        }
-    }
-
-    fn perturb_procedure(&mut self, p: &Procedure, sigma: f64) -> Procedure {
-        let mut out = p.clone();
-        if sigma <= 0.0 {
-            return out;
-        }
-        let n = Normal::new(0.0, sigma).expect("sigma is validated finite and > 0");
-        for (s, g) in out.spaces.iter().zip(out.subgoals.iter_mut()) {
-            let b = self.world.bounds(*s);
-            let mut gn = b.normalise(g);
-            for v in gn[..s.dims()].iter_mut() {
-                *v = (*v + n.sample(&mut self.rng)).clamp(0.0, 1.0);
-            }
-            *g = b.denormalise(&gn)[..s.dims()].to_vec();
-        }
-        out
-    }
-
-    /// Goal-directed procedure optimisation: a random procedure with probability p_random, else
-    /// the best nearby procedure's subgoals plus noise (own records and, for SGIM-TL, the
-    /// transferred ones).
-    fn goal_directed_procedure(&mut self, space: Space, goal: &[f64]) -> Procedure {
-        let use_tr = self.config.transfer;
-        let p = self.p_random(self.memory.nearest_procedure_distance(space, goal, use_tr));
-        if self.rng.random::<f64>() < p {
-            return self.random_procedure();
-        }
-        let own = best(&self.memory.nearest_procedures(space, goal, self.p.k));
-        let tr = if use_tr {
-            best(&self.memory.nearest_transferred(space, goal, self.p.k))
-        } else {
-            None
-        };
-        let chosen = match (own, tr) {
-            (Some(a), Some(b)) if b.perf < a.perf => {
-                Some(self.memory.transferred_procedure(b.id).procedure.clone())
-            }
-            (Some(a), _) => Some(self.memory.procedure(a.id).procedure.clone()),
-            (None, Some(b)) => Some(self.memory.transferred_procedure(b.id).procedure.clone()),
-            (None, None) => None,
-        };
-        match chosen {
-            Some(pr) => self.perturb_procedure(&pr, self.p.procedure_noise),
-            None => self.random_procedure(),
-        }
-    }
-
-    /// Carries out a procedure: M(subgoal 1) then M(subgoal 2); a subgoal whose space holds
-    /// nothing yet is tried with a random primitive.
-    fn carry_out(&mut self, p: &Procedure) -> Action {
-        let depth = self.p.max_depth.saturating_sub(1);
-        let mut parts = Vec::with_capacity(2);
-        for (s, g) in p.spaces.iter().zip(&p.subgoals) {
-            match inverse(&self.memory, *s, g, self.p.k, depth) {
-                Some(plan) => parts.push(plan.action),
-                None => parts.push(self.random_action(1)),
-            }
-        }
-        parts[0].concat(&parts[1])
+        Ok((attempt, used))
     }
 
     /// Memory and interest-map updates after an episode.
@@ -632,7 +398,7 @@ impl Learner {
         procedure: Option<&Procedure>,
         episode: &Episode,
     ) {
-        let d_thres = self.p.d_thres;
+        let d_thres = self.params.d_thres;
         let steps: Vec<Outcomes> = episode.completed().iter().map(|s| s.outcomes).collect();
         // Every distinct outcome reached (a space's outcome repeats across steps until it changes),
         // with the competence it had before this episode.
@@ -659,9 +425,10 @@ impl Learner {
         self.memory.add_episode(action, &steps);
         // A procedure that reached nothing can never be found again, and one whose action was
         // cancelled would be carried out into the same cancellation: neither is stored.
-        if let (Some(p), Some(last)) = (procedure, steps.last()) {
+        if let (Some(procedure), Some(last)) = (procedure, steps.last()) {
             if !last.is_empty() && steps.len() == action.len() {
-                self.memory.add_procedure(p.clone(), action.len(), *last);
+                self.memory
+                    .add_procedure(procedure.clone(), action.len(), *last);
             }
         }
         let Some(strategy) = strategy else {
@@ -697,7 +464,7 @@ mod tests {
     }
 
     fn learner(setup: &Setup) -> Learner {
-        let config = AlgorithmConfig::resolve("IM-PB").unwrap();
+        let config = AlgorithmConfig::shipped("IM-PB").unwrap();
         Learner::new(setup.world().clone(), config, &[], None, 4).unwrap()
     }
 
@@ -792,7 +559,7 @@ mod tests {
     fn new_and_the_setups_default_driver_run_alike() {
         let setup = planar();
         let mut a = learner(&setup);
-        let config = AlgorithmConfig::resolve("IM-PB").unwrap();
+        let config = AlgorithmConfig::shipped("IM-PB").unwrap();
         let driver = setup.driver().unwrap();
         let mut b =
             Learner::new_with_driver(setup.world().clone(), config, &[], None, 4, driver).unwrap();

@@ -2,10 +2,12 @@
 //! the outcomes reached so far, and every procedure it carried out, with what it reached.
 //!
 //! Indexed by one kd-tree per outcome space for actions and one per outcome space for procedures
-//! (DESIGN.md suggests one per pair of spaces; here the pair is kept in the record and the k
-//! nearest procedures of every pair compete on perf: see docs/learner.md), all incremental. A transferred procedure dataset (SGIM-TL) has indexes of its own: it serves local
-//! exploration of procedures only, never the inverse model's exploitation, interest or evaluation.
+//! (not one per pair of spaces: the pair is kept in the record and the k nearest procedures of
+//! every pair compete on perf, docs/design.md#memory-and-the-inverse-model), all incremental. A
+//! transferred procedure dataset (SGIM-TL) has indexes of its own: it serves local exploration of
+//! procedures only, never the inverse model's exploitation, interest or evaluation.
 
+use crate::error::StateError;
 use crate::index::{Neighbour, OutcomeIndex};
 use common::outcome::{Bounds, MAX_DIMS, N_SPACES};
 use common::teacher::Procedure;
@@ -95,7 +97,7 @@ impl<'de> Deserialize<'de> for ProcedureRecord {
 /// parameters) and the transferred dataset (given again at resume). The indexes are stored as
 /// their points and rebuilt by inserting them again ([`OutcomeIndex`]'s serde).
 #[derive(Serialize)]
-pub(crate) struct MemoryRef<'a> {
+pub struct MemoryRef<'a> {
     actions: &'a [Action],
     records: &'a [Record],
     action_index: &'a [OutcomeIndex],
@@ -167,7 +169,7 @@ impl Memory {
     }
 
     /// What a checkpoint keeps of this memory.
-    pub(crate) fn state(&self) -> MemoryRef<'_> {
+    pub fn state(&self) -> MemoryRef<'_> {
         MemoryRef {
             actions: &self.actions,
             records: &self.records,
@@ -180,26 +182,31 @@ impl Memory {
     /// Replaces this memory's own records (not the transferred ones) with a checkpoint's, after
     /// checking that they fit together and this robot (`primitive_dim` parameters per
     /// primitive): an error says what does not.
-    pub fn restore(&mut self, state: MemoryState, primitive_dim: usize) -> Result<(), String> {
+    pub fn restore(&mut self, state: MemoryState, primitive_dim: usize) -> Result<(), StateError> {
         let mut actions = Vec::with_capacity(state.actions.len());
         for (i, a) in state.actions.into_iter().enumerate() {
             if a.dim != primitive_dim {
-                return Err(format!(
-                    "episode {i}'s primitives have {} parameters, this robot's have {primitive_dim}",
-                    a.dim
-                ));
+                return Err(StateError::PrimitiveSize {
+                    episode: i,
+                    found: a.dim,
+                    expected: primitive_dim,
+                });
             }
-            actions.push(Action::new(a.dim, a.params).map_err(|e| format!("episode {i}: {e}"))?);
+            actions.push(
+                Action::new(a.dim, a.params)
+                    .map_err(|source| StateError::Action { episode: i, source })?,
+            );
         }
         for (i, r) in state.records.iter().enumerate() {
             let ok = actions
                 .get(r.episode as usize)
                 .is_some_and(|a| r.len >= 1 && r.len as usize <= a.len());
             if !ok {
-                return Err(format!(
-                    "record {i} is step {} of episode {}, which does not exist",
-                    r.len, r.episode
-                ));
+                return Err(StateError::MissingStep {
+                    record: i,
+                    step: r.len,
+                    episode: r.episode,
+                });
             }
         }
         for (what, index, n) in [
@@ -207,23 +214,27 @@ impl Memory {
             ("procedure", &state.procedure_index, state.procedures.len()),
         ] {
             if index.len() != N_SPACES {
-                return Err(format!(
-                    "{} {what} indexes, {N_SPACES} expected",
-                    index.len()
-                ));
+                return Err(StateError::IndexCount {
+                    what,
+                    found: index.len(),
+                    expected: N_SPACES,
+                });
             }
             for (s, idx) in Space::ALL.iter().zip(index) {
                 if idx.dims() != s.dims() {
-                    return Err(format!(
-                        "the {what} index of {s} has {} dimensions, {} expected",
-                        idx.dims(),
-                        s.dims()
-                    ));
+                    return Err(StateError::IndexDims {
+                        what,
+                        space: *s,
+                        found: idx.dims(),
+                        expected: s.dims(),
+                    });
                 }
                 if idx.max_item().is_some_and(|m| m as usize >= n) {
-                    return Err(format!(
-                        "the {what} index of {s} names a record beyond the {n} stored"
-                    ));
+                    return Err(StateError::IndexBeyond {
+                        what,
+                        space: *s,
+                        stored: n,
+                    });
                 }
             }
         }

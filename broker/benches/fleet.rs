@@ -27,9 +27,7 @@
 #[path = "fleet/plain_tcp.rs"]
 mod plain_tcp;
 
-use agents::algorithm::AlgorithmConfig;
-use agents::run::{self, RunContext, RunSpec};
-use agents::testbench::Testbench;
+use agents::Testbench;
 use broker::{Broker, BrokerConfig};
 use common::wire::{keys, DemoRequest, Message};
 use common::{Setup, Space};
@@ -38,6 +36,7 @@ use fleet::dataset::{self, DatasetPublisher};
 use fleet::teacher_server::TeacherServer;
 use fleet::Endpoints;
 use rand::Rng;
+use runner::{Run, RunContext, RunSpec};
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -78,7 +77,7 @@ fn simulation() -> (PathBuf, Setup) {
 }
 
 /// No run.mcap: the bench measures learning, not recording.
-const NO_RECORD: agents::record::RecordConfig = agents::record::RecordConfig {
+const NO_RECORD: runner::RecordConfig = runner::RecordConfig {
     enabled: false,
     trace_every: 0,
 };
@@ -303,17 +302,14 @@ fn learner_child(kind: &str, round: usize, ep: &str, scratch: &Path) -> LearnerR
     }
     let (ctx, in_teachers) = timed_context(&setup);
     // Through the entry point `sgim run` and the agent both take.
-    let (o, _) = run::run_into_folder_resumable(
-        &scratch.join(format!("one{round}")),
-        &ctx,
-        &spec(iterations),
-        None,
-        Some(&NO_RECORD),
-        &mut |_, _| true,
-        None,
-        None,
-    )
-    .unwrap();
+    let folder = scratch.join(format!("one{round}"));
+    let spec = spec(iterations);
+    let o = Run::new(&ctx, &spec)
+        .record(&NO_RECORD)
+        .into_folder(&folder)
+        .execute()
+        .unwrap()
+        .output;
     LearnerRun {
         wall: o.wall_seconds,
         waiting: 0.0,
@@ -351,7 +347,7 @@ fn timed_context(setup: &Setup) -> (RunContext, Arc<std::sync::atomic::AtomicU64
 /// The SGIM-PB run of figures 2 and 3: seed 1, evaluated at its end only.
 fn spec(iterations: usize) -> RunSpec {
     RunSpec {
-        algorithm: AlgorithmConfig::resolve("SGIM-PB").unwrap(),
+        algorithm: agents::AlgorithmConfig::shipped("SGIM-PB").unwrap(),
         run: 0,
         iterations,
         seed: 1,
@@ -599,7 +595,7 @@ fn main() {
 fn batch_transfer(ctx: &RunContext, spec: &RunSpec, learner: &zenoh::Session) {
     let setup = &ctx.setup;
     let world = setup.world();
-    let out = run::run(ctx, spec, None, &mut |_| {}).unwrap();
+    let out = Run::new(ctx, spec).execute().unwrap().output;
     let mut publisher = DatasetPublisher::new(learner, "right", &setup.name).unwrap();
     let t = Instant::now();
     publisher.publish(&out.procedures).unwrap();
@@ -618,7 +614,7 @@ fn batch_transfer(ctx: &RunContext, spec: &RunSpec, learner: &zenoh::Session) {
         let got = dataset::fetch(learner, "right", 2000, Duration::from_secs(2)).unwrap();
         let s = t.elapsed().as_secs_f64();
         assert_eq!(got.len(), n);
-        let transfer = dataset::to_transfer("right", &got, world).unwrap();
+        let transfer = fleet::agent::to_transfer("right", &got, world).unwrap();
         assert_eq!(transfer.len(), n);
         rates.push(n as f64 / s);
     }

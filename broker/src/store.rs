@@ -306,7 +306,7 @@ pub fn read_dataset(path: &Path) -> Result<(String, String, Vec<ProcedureRecordM
     let mut records = Vec::new();
     // The mcap crate can panic on some corrupt files (found by the fuzz job): the records read
     // before are kept, like those before a tear.
-    let parsed = agents::transfer::guarded(path, || {
+    let parsed = common::panic_guard::parse_guarded(path, || {
         read_records(path, &bytes, &mut learner, &mut setup, &mut records)
     });
     match parsed {

@@ -69,6 +69,11 @@ impl DriverError {
     }
 }
 
+/// Builds the robot driver of a run's learner: drivers that need more than the setup (a real
+/// robot's over the network) are made by the caller, once per run.
+pub type DriverFactory =
+    std::sync::Arc<dyn Fn() -> Result<Box<dyn RobotDriver>, DriverError> + Send + Sync>;
+
 /// What runs actions on a robot.
 ///
 /// `execute` runs `action` (a sequence of primitives, already validated as an [`Action`]) from

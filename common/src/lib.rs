@@ -17,6 +17,8 @@
 //! - [`setup`]: setup files (configs/setups/*.toml), validated at load, that build a world.
 //! - [`wire`]: the fleet's messages, their bincode frames and key expressions.
 //! - [`config`]: loading TOML files with errors that name the file and the field.
+//! - [`rng`]: the one random generator of reproducible runs, and its state as a checkpoint keeps it.
+//! - [`panic_guard`]: a parser of untrusted files (the mcap crate's) whose panics become errors.
 //!
 //! Nothing here does I/O in an inner loop: files are read once when a setup is loaded.
 
@@ -30,6 +32,8 @@ pub mod driver;
 pub mod embodiment;
 pub mod error;
 pub mod outcome;
+pub mod panic_guard;
+pub mod rng;
 pub mod robot;
 pub mod setup;
 pub mod table;
@@ -38,17 +42,10 @@ pub mod wire;
 pub mod world;
 
 pub use action::Action;
-pub use driver::{DriverError, RobotDriver, SimulatedDriver};
+pub use driver::{DriverError, DriverFactory, RobotDriver, SimulatedDriver};
 pub use error::{ConfigError, WorldError};
 pub use outcome::{Outcome, Outcomes, Space};
 pub use setup::Setup;
 pub use world::{Episode, Step, World};
 
-/// The random generator used everywhere a run must be reproducible bit for bit from its seed.
-pub type Rng = rand_chacha::ChaCha8Rng;
-
-/// A generator seeded from a `u64`, the one way runs and tests make their generators.
-pub fn seeded_rng(seed: u64) -> Rng {
-    use rand::SeedableRng;
-    Rng::seed_from_u64(seed)
-}
+pub use rng::{seeded_rng, Rng, RngState};

@@ -1,4 +1,4 @@
-//! Outcome spaces Omega0..Omega5 (DESIGN.md, section 1): what the robot's actions do to the table.
+//! Outcome spaces Omega0..Omega5 (docs/design.md#outcome-spaces-and-distances): what the robot's actions do to the table.
 //!
 //! Distances between outcomes are Euclidean in coordinates normalised to [0, 1] per dimension by
 //! the space's bounds.

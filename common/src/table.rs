@@ -1,4 +1,4 @@
-//! The interactive table, independent of any robot (DESIGN.md, section 1; paper, section 4.1).
+//! The interactive table, independent of any robot (docs/design.md#table-objects-and-sounds; paper, section 4.1).
 //!
 //! Touches on the table pick and place two virtual disks, blue (object 1) and green (object 2). A
 //! touch within R of an object's centre picks it; the next touch places it there. Touching the

@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- ABB YuMi (IRB 14000), kinematics only. Written for sgim from the facts in yumi-kinematics.md
+<!-- ABB YuMi (IRB 14000), kinematics only. Written for sgim from the facts in docs/world.md#the-yumis-kinematics
      (joint origins of the public yumi_description, BSD 2-clause; joint_3 origin x = -0.0405).
      Joints in chain order 1, 2, 7, 3, 4, 5, 6. Tool frames: yumi_gripper_base_* (ABB flange, tool0),
      yumi_tip_* (fingertip, 0.1429 m along link_7 +z) and yumi_hand_bottom_* (end face of the hand,

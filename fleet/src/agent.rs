@@ -11,14 +11,14 @@ use crate::dataset::{self, DatasetPublisher};
 use crate::error::FleetError;
 use crate::remote_teacher::{RemoteTeacher, RequestStats};
 use crate::teacher_server::fleet_name;
-use agents::algorithm::AlgorithmConfig;
-use agents::learner::Learner;
-use agents::record::RecordConfig;
-use agents::run::{self, RunContext, RunSpec};
-use agents::testbench::Testbench;
+use agents::{Learner, ProcedureRecord, Testbench, TestbenchError};
 use common::teacher::{Teacher, TeacherInfo, TeacherKind};
 use common::wire::LIVE_TRANSFER_TEACHER;
+use common::DriverFactory;
 use common::Setup;
+use runner::checkpoint::{self, CheckpointError};
+use runner::record::RecordConfig;
+use runner::{outputs, CheckpointConfig, Run, RunContext, RunError, RunSpec};
 use serde_json::{json, Value};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -123,11 +123,31 @@ pub enum AgentError {
     #[error(transparent)]
     Teachers(#[from] teachers::BuildError),
     #[error(transparent)]
-    Testbench(#[from] agents::testbench::TestbenchError),
+    Testbench(#[from] TestbenchError),
     #[error(transparent)]
-    Run(#[from] run::RunError),
-    #[error("{0}")]
-    Spec(String),
+    Run(#[from] RunError),
+    #[error("the checkpoint is learner {found}'s, not {expected}'s")]
+    OtherLearner { found: String, expected: String },
+    #[error("algorithm {0} needs a learner to transfer from")]
+    TransferSourceMissing(String),
+    #[error(
+        "algorithm {0} does not use a transferred dataset: it takes no learner to transfer from"
+    )]
+    TransferSourceUnused(String),
+    #[error(
+        "an agent's iterations, evaluation interval and publishing interval must be at least 1"
+    )]
+    ZeroInterval,
+    #[error("extra teacher {teacher}: {space} is not a space of setup {setup}")]
+    ExtraTeacherSpace {
+        teacher: String,
+        space: common::Space,
+        setup: String,
+    },
+    #[error("extra teacher {0}: the setup has a teacher of that name")]
+    ExtraTeacherName(String),
+    #[error("the broker holds no record of learner `{0}`: is it in the fleet, and has it run?")]
+    NoDataset(String),
     /// `--resume DIR` and DIR's checkpoint cannot be read (none, truncated, corrupt...).
     #[error(
         "resuming from {} (a run that completes removes its checkpoint)",
@@ -136,7 +156,7 @@ pub enum AgentError {
     Resume {
         dir: PathBuf,
         #[source]
-        source: agents::checkpoint::CheckpointError,
+        source: CheckpointError,
     },
 }
 
@@ -178,51 +198,37 @@ pub fn run_agent_checkpointed(
     session: &Session,
     requests: &Session,
     spec: &AgentSpec,
-    driver: Option<run::DriverFactory>,
+    driver: Option<DriverFactory>,
     stop: &AtomicBool,
     checkpoints: &AgentCheckpoints,
 ) -> Result<Value, AgentError> {
     let resume = match &checkpoints.resume {
         Some(dir) => Some(
-            agents::checkpoint::read(&agents::checkpoint::path_in(dir)).map_err(|source| {
-                AgentError::Resume {
-                    dir: dir.clone(),
-                    source,
-                }
+            checkpoint::read(&checkpoint::path_in(dir)).map_err(|source| AgentError::Resume {
+                dir: dir.clone(),
+                source,
             })?,
         ),
         None => None,
     };
     if let Some(l) = resume.as_ref().and_then(|c| c.arg("learner")) {
         if l != spec.name {
-            return Err(AgentError::Spec(format!(
-                "the checkpoint is learner {l}'s, not {}'s",
-                spec.name
-            )));
+            return Err(AgentError::OtherLearner {
+                found: l.to_string(),
+                expected: spec.name.clone(),
+            });
         }
     }
     common::wire::keys::check_name(&spec.name).map_err(FleetError::from)?;
     let setup = Setup::load(&spec.setup)?;
-    let mut algorithm = AlgorithmConfig::resolve(&spec.algorithm)?;
+    let mut algorithm = runner::algorithm_file::resolve(&spec.algorithm)?;
     match (algorithm.transfer, &spec.transfer_from) {
-        (true, None) => {
-            return Err(AgentError::Spec(format!(
-                "algorithm {} needs --transfer-from LEARNER",
-                algorithm.name
-            )))
-        }
-        (false, Some(_)) => {
-            return Err(AgentError::Spec(format!(
-                "algorithm {} does not use a transferred dataset: drop --transfer-from",
-                algorithm.name
-            )))
-        }
+        (true, None) => return Err(AgentError::TransferSourceMissing(algorithm.name)),
+        (false, Some(_)) => return Err(AgentError::TransferSourceUnused(algorithm.name)),
         _ => {}
     }
     if spec.iterations == 0 || spec.evaluate_every == 0 || spec.publish_every == 0 {
-        return Err(AgentError::Spec(
-            "--iterations, --evaluate-every and --publish-every must be at least 1".into(),
-        ));
+        return Err(AgentError::ZeroInterval);
     }
     let world = setup.world().clone();
 
@@ -251,16 +257,14 @@ pub fn run_agent_checkpointed(
     for t in &spec.extra_teachers {
         common::wire::keys::check_name(&t.name).map_err(FleetError::from)?;
         if let Some(s) = t.domains.iter().find(|s| !world.has_space(**s)) {
-            return Err(AgentError::Spec(format!(
-                "extra teacher {}: {s} is not a space of setup {}",
-                t.name, setup.name
-            )));
+            return Err(AgentError::ExtraTeacherSpace {
+                teacher: t.name.clone(),
+                space: *s,
+                setup: setup.name.clone(),
+            });
         }
         if remote_teachers.iter().any(|r| r.info().name == t.name) {
-            return Err(AgentError::Spec(format!(
-                "extra teacher {}: the setup has a teacher of that name",
-                t.name
-            )));
+            return Err(AgentError::ExtraTeacherName(t.name.clone()));
         }
         remote_teachers.push(remote(t.clone(), t.name.clone()));
     }
@@ -286,11 +290,9 @@ pub fn run_agent_checkpointed(
         Some(from) => {
             let msgs = dataset::fetch(session, from, spec.dataset_batch, spec.timeouts.dataset)?;
             if msgs.is_empty() {
-                return Err(AgentError::Spec(format!(
-                    "the broker holds no record of learner `{from}`: is it in the fleet, and has it run?"
-                )));
+                return Err(AgentError::NoDataset(from.clone()));
             }
-            Some(dataset::to_transfer(from, &msgs, &world)?)
+            Some(to_transfer(from, &msgs, &world)?)
         }
         None => None,
     };
@@ -326,21 +328,20 @@ pub fn run_agent_checkpointed(
         }
         !stop.load(Ordering::Relaxed)
     };
-    let checkpoint_config = (checkpoints.every > 0).then(|| run::CheckpointConfig {
+    let checkpoint_config = (checkpoints.every > 0).then(|| CheckpointConfig {
         dir: spec.out.clone(),
         every: checkpoints.every,
         args: vec![("learner".into(), spec.name.clone())],
     });
-    let (out, mut summary) = run::run_into_folder_resumable(
-        &spec.out,
-        &ctx,
-        &run_spec,
-        transfer.as_deref(),
-        Some(&spec.record),
-        &mut hook,
-        checkpoint_config.as_ref(),
-        resume,
-    )?;
+    let done = Run::new(&ctx, &run_spec)
+        .transfer(transfer.as_deref())
+        .record(&spec.record)
+        .hook(&mut hook)
+        .checkpoints(checkpoint_config.as_ref())
+        .resume(resume)
+        .into_folder(&spec.out)
+        .execute()?;
+    let (out, mut summary) = (done.output, done.summary);
     // The last records, and the broker's acknowledgement of all of them (bounded: a broker that
     // is gone leaves them unacknowledged, which the summary says).
     let acked = publisher.finish(&out.procedures, spec.timeouts.dataset)?;
@@ -356,6 +357,36 @@ pub fn run_agent_checkpointed(
         "stopped_early": out.iterations < spec.iterations,
         "last_publish_error": publish_error.map(|e| e.to_string()),
     });
-    run::write_summary(&spec.out, &summary)?;
+    outputs::write_summary(&spec.out, &summary)?;
     Ok(summary)
+}
+
+/// Records for a learner in `world`: every space they name must be one of its spaces.
+pub fn to_transfer(
+    learner: &str,
+    records: &[common::wire::ProcedureRecordMsg],
+    world: &common::World,
+) -> Result<Vec<ProcedureRecord>, FleetError> {
+    records
+        .iter()
+        .map(|r| {
+            let lacking = r
+                .spaces
+                .iter()
+                .chain(r.outcomes.iter().map(|(s, _)| s))
+                .find(|s| !world.has_space(**s));
+            if let Some(s) = lacking {
+                return Err(FleetError::Wire(common::wire::WireError::Invalid(format!(
+                    "dataset {learner}: record {} is in {s}, which this setup does not have",
+                    r.seq
+                ))));
+            }
+            let (procedure, len, outcomes) = r.parts();
+            Ok(ProcedureRecord {
+                procedure,
+                len,
+                outcomes,
+            })
+        })
+        .collect()
 }

@@ -10,11 +10,8 @@
 
 use crate::error::FleetError;
 use crate::exchange;
-use agents::learner::TransferRecord;
-use common::wire::{
-    self, keys, DatasetQuery, Message, ProcedureRecordMsg, ProcedureRecords, WireError,
-};
-use common::World;
+use agents::ProcedureRecord;
+use common::wire::{self, keys, DatasetQuery, Message, ProcedureRecordMsg, ProcedureRecords};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -123,7 +120,7 @@ impl DatasetPublisher {
 
     /// Publishes the records of `all` (the learner's whole procedure memory) not sent yet, and
     /// again those not acknowledged in time.
-    pub fn publish(&mut self, all: &[TransferRecord]) -> Result<usize, FleetError> {
+    pub fn publish(&mut self, all: &[ProcedureRecord]) -> Result<usize, FleetError> {
         self.rewind();
         let start = self.sent;
         while self.sent < all.len() {
@@ -157,7 +154,11 @@ impl DatasetPublisher {
 
     /// Publishes what is left and waits at most `limit` until the broker has acknowledged every
     /// record, resending as needed. Returns the records acknowledged.
-    pub fn finish(&mut self, all: &[TransferRecord], limit: Duration) -> Result<usize, FleetError> {
+    pub fn finish(
+        &mut self,
+        all: &[ProcedureRecord],
+        limit: Duration,
+    ) -> Result<usize, FleetError> {
         let end = Instant::now() + limit;
         loop {
             self.publish(all)?;
@@ -228,34 +229,4 @@ pub fn fetch(
             }
         }
     }
-}
-
-/// Records for a learner in `world`: every space they name must be one of its spaces.
-pub fn to_transfer(
-    learner: &str,
-    records: &[ProcedureRecordMsg],
-    world: &World,
-) -> Result<Vec<TransferRecord>, FleetError> {
-    records
-        .iter()
-        .map(|r| {
-            let lacking = r
-                .spaces
-                .iter()
-                .chain(r.outcomes.iter().map(|(s, _)| s))
-                .find(|s| !world.has_space(**s));
-            if let Some(s) = lacking {
-                return Err(FleetError::Wire(WireError::Invalid(format!(
-                    "dataset {learner}: record {} is in {s}, which this setup does not have",
-                    r.seq
-                ))));
-            }
-            let (procedure, len, outcomes) = r.parts();
-            Ok(TransferRecord {
-                procedure,
-                len,
-                outcomes,
-            })
-        })
-        .collect()
 }

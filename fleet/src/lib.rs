@@ -4,14 +4,18 @@
 //! - [`exchange`]: decoding frames, replying, asking with a timeout.
 //! - [`teacher_server`]: a teacher process serves in-process teachers (`sgim teacher`).
 //! - [`remote_teacher`]: the [`common::teacher::Teacher`] a fleet learner asks, through the broker.
-//! - [`dataset`]: a learner's procedure records streamed to the broker, and fetched back (SGIM-TL).
-//! - [`agent`]: a learner agent (`sgim agent`), with the same outputs as `sgim run`.
+//! - [`dataset`]: a learner's procedure records streamed to the broker, and fetched back (SGIM-TL;
+//!   the `agent` feature too).
+//! - [`agent`]: a learner agent (`sgim agent`), with the same outputs as `sgim run` (the
+//!   `agent` feature, on by default: the broker and the physical robot's processes go without it).
 //! - [`security`]: user/password authentication and the members' access control.
 //! - [`launch`]: fleet files (configs/fleet/) and `sgim fleet`, which starts every process.
 //!
 //! The broker itself is the `broker` crate.
 
+#[cfg(feature = "agent")]
 pub mod agent;
+#[cfg(feature = "agent")]
 pub mod dataset;
 pub mod error;
 pub mod exchange;

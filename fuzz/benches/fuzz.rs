@@ -8,9 +8,7 @@
 //! Decoders that take a path read their input from a file of a scratch copy of `configs/`, so
 //! that relative paths (a setup's URDF, an experiment's setup) resolve and size limits apply.
 
-use agents::algorithm::AlgorithmConfig;
-use agents::experiment::Experiment;
-use agents::learner::TransferRecord;
+use agents::ProcedureRecord;
 use common::config::{MAX_ACTION_FILE_BYTES, MAX_CONFIG_BYTES, MAX_URDF_BYTES};
 use common::outcome::{Outcome, Outcomes};
 use common::robot::RobotModel;
@@ -19,6 +17,7 @@ use common::wire::{self, *};
 use common::{Setup, Space};
 use fuzz::{Figures, Target};
 use rand::{Rng, SeedableRng};
+use runner::experiment::Experiment;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -173,7 +172,7 @@ fn wire_seeds() -> Vec<Vec<u8>> {
     .collect()
 }
 
-fn transfer_records() -> Vec<TransferRecord> {
+fn transfer_records() -> Vec<ProcedureRecord> {
     (0..6)
         .map(|i| {
             let x = 0.2 + 0.05 * i as f64;
@@ -182,7 +181,7 @@ fn transfer_records() -> Vec<TransferRecord> {
             if i % 2 == 0 {
                 outcomes.set(Space::Omega1, Some(Outcome::new(&[x, -0.1])));
             }
-            TransferRecord {
+            ProcedureRecord {
                 procedure: Procedure {
                     spaces: [Space::Omega0, Space::Omega0],
                     subgoals: vec![vec![0.25, -0.1], vec![x, 0.1]].try_into().unwrap(),
@@ -292,7 +291,7 @@ fn targets(scratch: &Path) -> Vec<Target> {
         true,
         cfg.join("algorithms/fuzz.toml"),
         |p| {
-            AlgorithmConfig::resolve(p.to_str().unwrap())
+            runner::algorithm_file::resolve(p.to_str().unwrap())
                 .map(|_| ())
                 .map_err(err)
         },
@@ -351,7 +350,7 @@ fn targets(scratch: &Path) -> Vec<Target> {
     // records (the records' JSON mutated, one message a line).
     let setup = Setup::load(&cfg.join("setups/simulation.toml")).unwrap();
     let seed_file = scratch.join("transfer-seed.mcap");
-    agents::transfer::write(&seed_file, "simulation", setup.world(), &transfer_records()).unwrap();
+    runner::transfer::write(&seed_file, "simulation", setup.world(), &transfer_records()).unwrap();
     let transfer_seed = std::fs::read(&seed_file).unwrap();
     let transfer_layout = layout(&transfer_seed);
     let world = std::rc::Rc::new(setup);
@@ -363,7 +362,7 @@ fn targets(scratch: &Path) -> Vec<Target> {
         false,
         scratch.join("transfer.mcap"),
         move |p| {
-            agents::transfer::read(p, "simulation", w.world())
+            runner::transfer::read(p, "simulation", w.world())
                 .map(|_| ())
                 .map_err(err)
         },
@@ -377,7 +376,7 @@ fn targets(scratch: &Path) -> Vec<Target> {
         text: true,
         run: Box::new(move |b| {
             write_mcap(&path, &transfer_layout, b)?;
-            agents::transfer::read(&path, "simulation", w.world())
+            runner::transfer::read(&path, "simulation", w.world())
                 .map(|_| ())
                 .map_err(err)
         }),

@@ -734,7 +734,7 @@ pub fn factory(
     egm_file: &std::path::Path,
     setup: &std::path::Path,
     session: &Session,
-) -> Result<agents::run::DriverFactory, crate::PhysicalError> {
+) -> Result<common::DriverFactory, crate::PhysicalError> {
     let cfg = EgmConfig::load(egm_file)?;
     let setup = common::Setup::load(setup)?;
     let world = setup.world().clone();

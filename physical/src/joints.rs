@@ -1,6 +1,6 @@
 //! Joint order and units between our kinematic chain and ABB's EGM messages.
 //!
-//! Our chain (the URDF, shared/yumi-kinematics.md) runs 1, 2, 7, 3, 4, 5, 6 in radians: YuMi's
+//! Our chain (the URDF, docs/world.md#frame-and-chain-order) runs 1, 2, 7, 3, 4, 5, 6 in radians: YuMi's
 //! seventh axis sits third. An IRB 14000 arm is a six-axis robot plus one external axis: EGM
 //! carries axes 1..6 in `joints` and axis 7 in `external_joints` (eax_a), in degrees.
 

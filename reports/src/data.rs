@@ -1,4 +1,4 @@
-//! The CSV files a run or an experiment writes (agents::run::csv_files), read back. Headers are
+//! The CSV files a run or an experiment writes (runner::outputs::csv_files), read back. Headers are
 //! checked, and every error names the file and the line.
 
 use crate::ReportError;

@@ -3,7 +3,7 @@
 //!
 //! A crate of its own (rather than a module of the `sgim` binary) so that its plotting
 //! dependencies build only here, its errors are typed like every library's, and its tests read
-//! CSV files with no learner involved. It reads the files `agents::run::csv_files` writes and
+//! CSV files with no learner involved. It reads the files `runner::outputs::csv_files` writes and
 //! nothing else: a report can be made again, from results of any age, without rerunning.
 //!
 //! - [`data`]: the CSV files, read back with their headers checked;

@@ -1,7 +1,7 @@
 use super::net::{self, NetArgs};
-use agents::record::RecordConfig;
 use anyhow::Result;
-use fleet::agent::{AgentSpec, Timeouts};
+use fleet::agent::{AgentError, AgentSpec, Timeouts};
+use runner::record::RecordConfig;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -61,7 +61,7 @@ pub struct Args {
     /// Writes no run.mcap.
     #[arg(long)]
     no_record: bool,
-    #[arg(long, default_value_t = agents::record::DEFAULT_TRACE_EVERY)]
+    #[arg(long, default_value_t = runner::record::DEFAULT_TRACE_EVERY)]
     trace_every: usize,
     /// Runs the actions on a YuMi through ABB EGM with this file's settings
     /// (configs/egm/physical.toml; docs/physical-robot.md) instead of the setup's driver.
@@ -125,8 +125,21 @@ pub fn run(a: Args) -> Result<()> {
         driver,
         &stop,
         &checkpoints,
-    )?;
+    )
+    .map_err(with_flags)?;
     summary["peak_rss_mb"] = serde_json::json!(super::progress::peak_rss_mb());
-    agents::run::write_summary(&spec.out, &summary)?;
+    runner::outputs::write_summary(&spec.out, &summary)?;
     super::print_json(&summary)
+}
+
+/// The library's error, with the flags that set what it is about.
+fn with_flags(e: AgentError) -> anyhow::Error {
+    let flags = match &e {
+        AgentError::TransferSourceMissing(_) => "give --transfer-from LEARNER",
+        AgentError::TransferSourceUnused(_) => "drop --transfer-from",
+        AgentError::ZeroInterval => "--iterations, --evaluate-every and --publish-every",
+        AgentError::ExtraTeacherSpace { .. } | AgentError::ExtraTeacherName(_) => "--extra-teacher",
+        _ => return e.into(),
+    };
+    anyhow::anyhow!("{e} ({flags})")
 }

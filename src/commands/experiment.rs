@@ -1,6 +1,6 @@
-use agents::experiment::{Experiment, Progress};
 use anyhow::{Context, Result};
 use indicatif::{MultiProgress, ProgressBar};
+use runner::experiment::{Experiment, JobProgress};
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::Mutex;
@@ -25,7 +25,7 @@ struct Bars {
     bars: Mutex<HashMap<usize, ProgressBar>>,
 }
 
-impl Progress for Bars {
+impl JobProgress for Bars {
     fn start(&self, job: usize, label: &str, total: usize) {
         let b = self.multi.add(super::progress::bar(label, total));
         self.bars

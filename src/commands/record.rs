@@ -26,7 +26,7 @@ pub struct Args {
 pub fn run(a: Args) -> Result<()> {
     let setup = Setup::load(&a.setup)?;
     let action = ActionFile::load(&a.action, setup.world().primitive_dim())?;
-    let (episode, summary) = agents::record::record_action(&a.out, &setup, &action, a.seed)?;
+    let (episode, summary) = runner::record::record_action(&a.out, &setup, &action, a.seed)?;
     super::print_json(&json!({
         "file": summary.path,
         "bytes": summary.bytes,

@@ -1,10 +1,9 @@
-use agents::algorithm::AlgorithmConfig;
-use agents::checkpoint::{self, Checkpoint};
-use agents::record::RecordConfig;
-use agents::run::{self, CheckpointConfig, RunContext, RunSpec};
-use agents::testbench::Testbench;
+use agents::Testbench;
 use anyhow::{bail, Context, Result};
 use common::Setup;
+use runner::checkpoint::{self, Checkpoint};
+use runner::record::RecordConfig;
+use runner::{outputs, CheckpointConfig, Run, RunContext, RunSpec};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use std::sync::atomic::Ordering;
@@ -146,7 +145,7 @@ fn flags(a: Args, c: Option<&Checkpoint>) -> Result<Flags> {
         execution_sample,
         no_record: a.no_record || either(c, "no-record", None::<bool>).unwrap_or(false),
         trace_every: either(c, "trace-every", a.trace_every)
-            .unwrap_or(agents::record::DEFAULT_TRACE_EVERY),
+            .unwrap_or(runner::record::DEFAULT_TRACE_EVERY),
         checkpoint_every: either(c, "checkpoint-every", a.checkpoint_every).unwrap_or(5000),
     })
 }
@@ -197,9 +196,9 @@ pub fn run(a: Args) -> Result<()> {
         bail!("--iterations and --evaluate-every must be at least 1");
     }
     let setup = Setup::load(&f.setup)?;
-    let algorithm = AlgorithmConfig::resolve(&f.algorithm)?;
+    let algorithm = runner::algorithm_file::resolve(&f.algorithm)?;
     let transfer = match &f.transfer {
-        Some(file) => Some(agents::transfer::read(file, &setup.name, setup.world())?),
+        Some(file) => Some(runner::transfer::read(file, &setup.name, setup.world())?),
         None => None,
     };
     // Checked before any teacher is built or anything learnt.
@@ -246,7 +245,7 @@ pub fn run(a: Args) -> Result<()> {
         args: stored(&f),
     });
     let n = f.iterations;
-    let mut hook = |_: &agents::learner::Learner, it: usize| {
+    let mut hook = |_: &agents::Learner, it: usize| {
         if it.is_multiple_of(100) || it == n {
             bar.set_position(it as u64);
         }
@@ -256,25 +255,24 @@ pub fn run(a: Args) -> Result<()> {
         Some((c, file)) => (Some(c), Some(file)),
         None => (None, None),
     };
-    let (out, mut summary) = run::run_into_folder_resumable(
-        &f.out,
-        &ctx,
-        &spec,
-        transfer.as_deref(),
-        Some(&record),
-        &mut hook,
-        checkpoints.as_ref(),
-        resume,
-    )
-    .with_context(|| match &resume_file {
-        Some(file) => format!("resuming from {}", file.display()),
-        None => format!("running into {}", f.out.display()),
-    })?;
+    let done = Run::new(&ctx, &spec)
+        .transfer(transfer.as_deref())
+        .record(&record)
+        .hook(&mut hook)
+        .checkpoints(checkpoints.as_ref())
+        .resume(resume)
+        .into_folder(&f.out)
+        .execute()
+        .with_context(|| match &resume_file {
+            Some(file) => format!("resuming from {}", file.display()),
+            None => format!("running into {}", f.out.display()),
+        })?;
+    let (out, mut summary) = (done.output, done.summary);
     bar.finish_and_clear();
     summary["peak_rss_mb"] = serde_json::json!(super::progress::peak_rss_mb());
-    run::write_summary(&f.out, &summary)?;
+    outputs::write_summary(&f.out, &summary)?;
     if let Some(file) = &f.export_procedures {
-        agents::transfer::write(file, &ctx.setup.name, ctx.setup.world(), &out.procedures)?;
+        runner::transfer::write(file, &ctx.setup.name, ctx.setup.world(), &out.procedures)?;
     }
     super::print_json(&summary)?;
     if out.iterations < f.iterations {

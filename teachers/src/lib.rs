@@ -1,4 +1,4 @@
-//! The in-process teachers of SGIM-PB (paper, section 4.3; DESIGN.md, section 3).
+//! The in-process teachers of SGIM-PB (paper, section 4.3; docs/design.md#teachers).
 //!
 //! A learner gets its teachers with [`build_teachers`] from a loaded setup, and talks to them
 //! through `common::teacher::Teacher`. Every teacher is built from its `[[teachers]]` entry,

@@ -1,4 +1,4 @@
-//! Procedural teachers (paper, section 4.3; DESIGN.md, section 3): experts of one outcome space
+//! Procedural teachers (paper, section 4.3; docs/design.md#teachers): experts of one outcome space
 //! that answer a goal with a procedure, a pair of subgoals in simpler spaces, which the learner
 //! carries out with its own inverse model.
 //!

@@ -3,12 +3,15 @@
 //! `seed + r`), optionally with a transfer source run whose procedures feed SGIM-TL. Each run is
 //! recorded in its folder (runs/ALG-R/run.mcap) unless the file's `[record]` says otherwise.
 
-use crate::algorithm::AlgorithmConfig;
-use crate::evaluation::Errors;
-use crate::learner::{LearnerError, TransferRecord};
+use crate::algorithm_file;
+use crate::context::{RunContext, RunSpec};
+use crate::error::RunError;
+use crate::outputs;
+use crate::outputs::RunOutput;
 use crate::record::{RecordConfig, RecordError, Recorder};
-use crate::run::{self, RunContext, RunOutput, RunSpec};
-use crate::testbench::{Testbench, TestbenchError};
+use crate::run::{record_meta, Run};
+use agents::evaluation::MeanErrors;
+use agents::{AlgorithmConfig, ProcedureRecord, Testbench, TestbenchError};
 use common::{config, ConfigError, Setup, Space};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -79,7 +82,7 @@ pub enum ExperimentError {
         algorithm: String,
         run: usize,
         #[source]
-        source: LearnerError,
+        source: RunError,
     },
     #[error("{algorithm} run {run}: {source}")]
     Record {
@@ -97,7 +100,7 @@ pub enum ExperimentError {
 }
 
 /// Reports the progress of an experiment's runs (progress bars, logs...).
-pub trait Progress: Sync {
+pub trait JobProgress: Sync {
     fn start(&self, job: usize, label: &str, total: usize);
     fn update(&self, job: usize, done: usize);
     fn finish(&self, job: usize);
@@ -146,7 +149,7 @@ pub type FinalTable = Vec<(String, Vec<(String, Stat)>)>;
 fn one_run(
     ctx: &RunContext,
     spec: &RunSpec,
-    transfer: Option<&[TransferRecord]>,
+    transfer: Option<&[ProcedureRecord]>,
     progress: &mut dyn FnMut(usize),
     record: &RecordConfig,
     dir: &Path,
@@ -156,8 +159,9 @@ fn one_run(
         run: spec.run,
         source,
     };
+    let run = Run::new(ctx, spec).transfer(transfer).progress(progress);
     if !record.enabled {
-        return run::run(ctx, spec, transfer, progress).map_err(run_err);
+        return run.execute().map(|f| f.output).map_err(run_err);
     }
     let rec_err = |source| ExperimentError::Record {
         algorithm: spec.algorithm.name.clone(),
@@ -171,11 +175,15 @@ fn one_run(
     let mut recorder = Recorder::create(
         &dir.join("run.mcap"),
         ctx.setup.world(),
-        &run::record_meta(ctx, spec),
+        &record_meta(ctx, spec),
         record,
     )
     .map_err(rec_err)?;
-    let out = run::run_recorded(ctx, spec, transfer, progress, &mut recorder).map_err(run_err)?;
+    let out = run
+        .recorder(&mut recorder)
+        .execute()
+        .map_err(run_err)?
+        .output;
     recorder.finish().map_err(rec_err)?;
     Ok(out)
 }
@@ -204,7 +212,7 @@ impl Experiment {
         let setup = Setup::load(&config::relative_to(path, &config.setup))?;
         let mut algorithms = Vec::new();
         for (i, name) in config.algorithms.iter().enumerate() {
-            let a = AlgorithmConfig::resolve(name)
+            let a = algorithm_file::resolve(name)
                 .map_err(|e| bad(&format!("algorithms[{i}]"), e.to_string()))?;
             if algorithms
                 .iter()
@@ -246,7 +254,7 @@ impl Experiment {
                                 "a source run needs its algorithm".into(),
                             )
                         })?;
-                        let algorithm = AlgorithmConfig::resolve(&name)
+                        let algorithm = algorithm_file::resolve(&name)
                             .map_err(|e| bad("transfer.algorithm", e.to_string()))?;
                         if algorithm.transfer {
                             return Err(bad(
@@ -295,7 +303,7 @@ impl Experiment {
     pub fn run(
         &self,
         out: &Path,
-        progress: &dyn Progress,
+        progress: &dyn JobProgress,
     ) -> Result<(Vec<RunOutput>, FinalTable), ExperimentError> {
         let write_err = |source| ExperimentError::Write {
             dir: out.to_path_buf(),
@@ -324,7 +332,7 @@ impl Experiment {
                 });
             }
         }
-        let transfer: Option<Vec<TransferRecord>> = match &self.source {
+        let transfer: Option<Vec<ProcedureRecord>> = match &self.source {
             None => None,
             Some(Source::File(f)) => Some(crate::transfer::read(
                 f,
@@ -355,7 +363,7 @@ impl Experiment {
                     &dir,
                 )?;
                 progress.finish(job);
-                run::write_outputs(&dir, std::slice::from_ref(&o)).map_err(write_err)?;
+                outputs::write_outputs(&dir, std::slice::from_ref(&o)).map_err(write_err)?;
                 let file = dir.join("procedures.mcap");
                 crate::transfer::write(&file, &setup.name, setup.world(), &o.procedures)?;
                 Some(crate::transfer::read(
@@ -418,11 +426,11 @@ impl Experiment {
         }
         for o in &outputs {
             let dir = run_dir(out, &o.algorithm, o.run);
-            run::write_outputs(&dir, std::slice::from_ref(o)).map_err(write_err)?;
-            let text = serde_json::to_string_pretty(&run::summary(o)).unwrap_or_default();
+            outputs::write_outputs(&dir, std::slice::from_ref(o)).map_err(write_err)?;
+            let text = serde_json::to_string_pretty(&outputs::summary(o)).unwrap_or_default();
             std::fs::write(dir.join("summary.json"), text).map_err(write_err)?;
         }
-        run::write_outputs(out, &outputs).map_err(write_err)?;
+        outputs::write_outputs(out, &outputs).map_err(write_err)?;
         let table = final_table(&outputs);
         let summary = json!({
             "experiment": self.file,
@@ -453,7 +461,7 @@ fn table_json(table: &FinalTable) -> serde_json::Value {
 
 /// Mean and standard deviation of the final coverage errors per algorithm and space.
 pub fn final_table(outputs: &[RunOutput]) -> FinalTable {
-    let mut by: BTreeMap<String, Vec<&Errors>> = BTreeMap::new();
+    let mut by: BTreeMap<String, Vec<&MeanErrors>> = BTreeMap::new();
     let mut order: Vec<String> = Vec::new();
     for o in outputs {
         if let Some((_, e)) = o.evaluations.last() {

@@ -1,12 +1,12 @@
 //! The learner on small fixed-seed runs: memory and inverse model, determinism, learning progress,
 //! transfer datasets.
 
-use agents::algorithm::AlgorithmConfig;
-use agents::learner::Learner;
-use agents::memory::Memory;
-use agents::run::{self, RunContext, RunSpec};
-use agents::testbench::Testbench;
+use agents::AlgorithmConfig;
+use agents::Learner;
+use agents::Memory;
+use agents::Testbench;
 use common::{Action, Outcome, Outcomes, Setup, Space};
+use runner::{outputs, Run, RunContext, RunSpec};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
@@ -34,7 +34,7 @@ fn context(name: &str) -> &'static RunContext {
 
 fn spec(algorithm: &str, iterations: usize, seed: u64) -> RunSpec {
     RunSpec {
-        algorithm: AlgorithmConfig::resolve(algorithm).unwrap(),
+        algorithm: AlgorithmConfig::shipped(algorithm).unwrap(),
         run: 0,
         iterations,
         seed,
@@ -77,17 +77,17 @@ fn a_seed_fixes_a_run_byte_for_byte() {
     for (setup, alg) in [("planar-arm", "GoalBabbling"), ("simulation", "SGIM-PB")] {
         let ctx = context(setup);
         let s = spec(alg, 200, 11);
-        let a = run::run(ctx, &s, None, &mut |_| {}).unwrap();
-        let b = run::run(ctx, &s, None, &mut |_| {}).unwrap();
+        let a = Run::new(ctx, &s).execute().unwrap().output;
+        let b = Run::new(ctx, &s).execute().unwrap().output;
         assert_eq!(
-            run::csv_files(std::slice::from_ref(&a)),
-            run::csv_files(&[b]),
+            outputs::csv_files(std::slice::from_ref(&a)),
+            outputs::csv_files(&[b]),
             "{setup} {alg}"
         );
-        let c = run::run(ctx, &spec(alg, 200, 12), None, &mut |_| {}).unwrap();
+        let c = Run::new(ctx, &spec(alg, 200, 12)).execute().unwrap().output;
         assert_ne!(
-            run::csv_files(&[a])[0],
-            run::csv_files(&[c])[0],
+            outputs::csv_files(&[a])[0],
+            outputs::csv_files(&[c])[0],
             "another seed, another run"
         );
     }
@@ -96,7 +96,10 @@ fn a_seed_fixes_a_run_byte_for_byte() {
 #[test]
 fn goal_babbling_lowers_the_planar_arm_error() {
     let ctx = context("planar-arm");
-    let out = run::run(ctx, &spec("GoalBabbling", 1000, 3), None, &mut |_| {}).unwrap();
+    let out = Run::new(ctx, &spec("GoalBabbling", 1000, 3))
+        .execute()
+        .unwrap()
+        .output;
     let first = out.evaluations.first().unwrap().1.all;
     let last = out.evaluations.last().unwrap().1.all;
     assert_eq!(first, 5.0, "nothing reached before the first episode");
@@ -114,14 +117,17 @@ fn goal_babbling_lowers_the_planar_arm_error() {
 #[test]
 fn transfer_datasets_round_trip_and_bad_ones_are_refused() {
     let ctx = context("simulation");
-    let out = run::run(ctx, &spec("SGIM-PB", 300, 5), None, &mut |_| {}).unwrap();
+    let out = Run::new(ctx, &spec("SGIM-PB", 300, 5))
+        .execute()
+        .unwrap()
+        .output;
     assert!(!out.procedures.is_empty(), "SGIM-PB carried out procedures");
     let dir = std::env::temp_dir().join(format!("sgim-transfer-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("p.mcap");
-    agents::transfer::write(&file, "simulation", ctx.setup.world(), &out.procedures).unwrap();
+    runner::transfer::write(&file, "simulation", ctx.setup.world(), &out.procedures).unwrap();
     let left = Setup::load(&setup_path("left-arm")).unwrap();
-    let back = agents::transfer::read(&file, "left-arm", left.world()).unwrap();
+    let back = runner::transfer::read(&file, "left-arm", left.world()).unwrap();
     assert_eq!(back.len(), out.procedures.len());
     assert!(
         back == out.procedures,
@@ -129,7 +135,7 @@ fn transfer_datasets_round_trip_and_bad_ones_are_refused() {
     );
     // Another table: refused.
     let planar = Setup::load(&setup_path("planar-arm")).unwrap();
-    let e = agents::transfer::read(&file, "planar-arm", planar.world())
+    let e = runner::transfer::read(&file, "planar-arm", planar.world())
         .unwrap_err()
         .to_string();
     assert!(e.contains("does not fit"), "{e}");
@@ -137,21 +143,35 @@ fn transfer_datasets_round_trip_and_bad_ones_are_refused() {
     let bytes = std::fs::read(&file).unwrap();
     let torn = dir.join("torn.mcap");
     std::fs::write(&torn, &bytes[..bytes.len() / 2]).unwrap();
-    assert!(agents::transfer::read(&torn, "simulation", ctx.setup.world()).is_err());
+    assert!(runner::transfer::read(&torn, "simulation", ctx.setup.world()).is_err());
     std::fs::write(&torn, b"garbage").unwrap();
-    assert!(agents::transfer::read(&torn, "simulation", ctx.setup.world()).is_err());
+    assert!(runner::transfer::read(&torn, "simulation", ctx.setup.world()).is_err());
     std::fs::remove_dir_all(&dir).ok();
     // SGIM-TL uses it; SGIM-PB refuses it; SGIM-TL without it is refused.
-    let tl = run::run(ctx, &spec("SGIM-TL", 50, 5), Some(&back), &mut |_| {}).unwrap();
+    let tl = Run::new(ctx, &spec("SGIM-TL", 50, 5))
+        .transfer(Some(&back))
+        .execute()
+        .unwrap()
+        .output;
     assert_eq!(tl.transferred_procedures, back.len());
-    assert!(run::run(ctx, &spec("SGIM-PB", 50, 5), Some(&back), &mut |_| {}).is_err());
-    assert!(run::run(ctx, &spec("SGIM-TL", 50, 5), None, &mut |_| {}).is_err());
+    assert!(Run::new(ctx, &spec("SGIM-PB", 50, 5))
+        .transfer(Some(&back))
+        .execute()
+        .map(|f| f.output)
+        .is_err());
+    assert!(Run::new(ctx, &spec("SGIM-TL", 50, 5))
+        .execute()
+        .map(|f| f.output)
+        .is_err());
 }
 
 #[test]
 fn the_teachers_baseline_does_not_learn() {
     let ctx = context("simulation");
-    let out = run::run(ctx, &spec("Teachers", 100, 1), None, &mut |_| {}).unwrap();
+    let out = Run::new(ctx, &spec("Teachers", 100, 1))
+        .execute()
+        .unwrap()
+        .output;
     let errs: Vec<f64> = out.evaluations.iter().map(|e| e.1.all).collect();
     assert!(errs.windows(2).all(|w| w[0] == w[1]), "{errs:?}");
     assert!(errs[0] < 5.0, "it knows the action teachers' demos");
@@ -163,7 +183,7 @@ fn a_learner_names_a_missing_teacher() {
     let ctx = context("planar-arm");
     let e = Learner::new(
         ctx.setup.world().clone(),
-        AlgorithmConfig::resolve("SGIM-PB").unwrap(),
+        AlgorithmConfig::shipped("SGIM-PB").unwrap(),
         &ctx.teachers,
         None,
         0,

@@ -28,10 +28,10 @@
 pub mod messages;
 pub mod scene;
 
-use crate::evaluation::Errors;
-use crate::interest_map::InterestMap;
-use crate::learner::{EpisodeReport, Learner};
-use crate::strategy::{Strategy, StrategyKind};
+use agents::evaluation::MeanErrors;
+use agents::interest_map::InterestMap;
+use agents::learner::{EpisodeReport, Learner};
+use agents::strategy::{Strategy, StrategyKind};
 use common::teacher::{Demo, Procedure, Teacher, TeacherError, TeacherInfo};
 use common::{Action, Episode, Setup, Space, World, WorldError};
 use messages::{
@@ -331,8 +331,8 @@ struct TraceJob {
 struct EvaluationItem {
     t: u64,
     iteration: usize,
-    coverage: Errors,
-    execution: Errors,
+    coverage: MeanErrors,
+    execution: MeanErrors,
     map: InterestMapMsg,
 }
 
@@ -780,8 +780,8 @@ impl Recorder {
     pub fn evaluation(
         &mut self,
         iteration: usize,
-        coverage: &Errors,
-        execution: &Errors,
+        coverage: &MeanErrors,
+        execution: &MeanErrors,
         learner: &Learner,
     ) {
         let start = std::time::Instant::now();

@@ -20,11 +20,11 @@
 //! fsynced, renamed over `checkpoint.bin`, and the folder fsynced, so that a kill at any moment
 //! leaves the previous checkpoint or the new one.
 
-use crate::evaluation::Errors;
-use crate::learner::{Learner, LearnerState, LearnerStateRef, TransferRecord};
-use crate::run::{Progress, RunContext, RunSpec};
-use common::Space;
-use rand::SeedableRng;
+use crate::context::{RunContext, RunRows, RunSpec};
+use agents::evaluation::MeanErrors;
+use agents::learner::{LearnerState, LearnerStateRef};
+use agents::{Learner, ProcedureRecord, StateError};
+use common::{RngState, Space};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -74,36 +74,9 @@ pub enum CheckpointError {
         expected: String,
     },
     #[error("the checkpoint does not fit this run's learner: {0}")]
-    Unfit(String),
+    Unfit(#[from] StateError),
     #[error("encoding the checkpoint: {0}")]
     Encode(String),
-}
-
-/// A ChaCha generator's whole state: seed, stream and position in the key stream.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct RngState {
-    seed: [u8; 32],
-    stream: u64,
-    word_pos: (u64, u64),
-}
-
-impl RngState {
-    pub fn of(rng: &common::Rng) -> RngState {
-        let pos = rng.get_word_pos();
-        RngState {
-            seed: rng.get_seed(),
-            stream: rng.get_stream(),
-            word_pos: ((pos >> 64) as u64, pos as u64),
-        }
-    }
-
-    /// The generator again, at the same position: it draws what the saved one would have.
-    pub fn to_rng(&self) -> common::Rng {
-        let mut r = common::Rng::from_seed(self.seed);
-        r.set_stream(self.stream);
-        r.set_word_pos(((self.word_pos.0 as u128) << 64) | self.word_pos.1 as u128);
-        r
-    }
 }
 
 /// FNV-1a, 64 bits: the payload's checksum and the fingerprints (stable across processes and
@@ -167,7 +140,7 @@ impl RunIdentity {
     pub fn of(
         ctx: &RunContext,
         spec: &RunSpec,
-        transfer: Option<&[TransferRecord]>,
+        transfer: Option<&[ProcedureRecord]>,
         learner: &Learner,
     ) -> RunIdentity {
         let transfer_hash = transfer.map_or(0, |records| {
@@ -288,7 +261,7 @@ struct ErrorsRepr {
     per_space: Vec<(Space, f64)>,
 }
 
-fn errors_ref(rows: &[(usize, Errors)]) -> Vec<(usize, ErrorsRef<'_>)> {
+fn errors_ref(rows: &[(usize, MeanErrors)]) -> Vec<(usize, ErrorsRef<'_>)> {
     rows.iter()
         .map(|(it, e)| {
             (
@@ -302,12 +275,12 @@ fn errors_ref(rows: &[(usize, Errors)]) -> Vec<(usize, ErrorsRef<'_>)> {
         .collect()
 }
 
-fn errors_owned(rows: Vec<(usize, ErrorsRepr)>) -> Vec<(usize, Errors)> {
+fn errors_owned(rows: Vec<(usize, ErrorsRepr)>) -> Vec<(usize, MeanErrors)> {
     rows.into_iter()
         .map(|(it, e)| {
             (
                 it,
-                Errors {
+                MeanErrors {
                     all: e.all,
                     per_space: e.per_space,
                 },
@@ -353,7 +326,7 @@ pub struct Checkpoint {
     /// The file's size.
     pub bytes: u64,
     pub(crate) learner: LearnerState,
-    pub(crate) progress: Progress,
+    pub(crate) rows: RunRows,
 }
 
 impl std::fmt::Debug for Checkpoint {
@@ -392,7 +365,7 @@ pub(crate) fn write(
     identity: &RunIdentity,
     args: &[(String, String)],
     learner: &Learner,
-    progress: &Progress,
+    rows: &RunRows,
     done: usize,
 ) -> Result<u64, CheckpointError> {
     let payload = PayloadRef {
@@ -400,10 +373,10 @@ pub(crate) fn write(
         args,
         done,
         learner: learner.state(),
-        evaluations: errors_ref(&progress.evaluations),
-        executions: errors_ref(&progress.executions),
-        choices: &progress.choices,
-        eval_rng: RngState::of(&progress.eval_rng),
+        evaluations: errors_ref(&rows.evaluations),
+        executions: errors_ref(&rows.executions),
+        choices: &rows.choices,
+        eval_rng: RngState::of(&rows.eval_rng),
     };
     let body = bincode::serde::encode_to_vec(&payload, bincode_config())
         .map_err(|e| CheckpointError::Encode(e.to_string()))?;
@@ -521,7 +494,7 @@ pub fn decode(path: &Path, bytes: &[u8]) -> Result<Checkpoint, CheckpointError> 
         done: p.done,
         bytes: bytes.len() as u64,
         learner: p.learner,
-        progress: Progress {
+        rows: RunRows {
             evaluations: errors_owned(p.evaluations),
             executions: errors_owned(p.executions),
             choices: p.choices,
@@ -533,20 +506,6 @@ pub fn decode(path: &Path, bytes: &[u8]) -> Result<Checkpoint, CheckpointError> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::Rng;
-
-    #[test]
-    fn a_restored_generator_draws_what_the_saved_one_would() {
-        let mut a = common::seeded_rng(3);
-        for _ in 0..77 {
-            let _: f64 = a.random();
-        }
-        let _: u32 = a.random(); // an odd position within a block
-        let mut b = RngState::of(&a).to_rng();
-        for _ in 0..1000 {
-            assert_eq!(a.random::<u64>(), b.random::<u64>());
-        }
-    }
 
     #[test]
     fn bad_headers_are_refused_with_what_is_wrong() {

@@ -3,7 +3,7 @@
 //! so the layouts stay flat and named (`coverage.all`, `goal_distance`, ...) rather than nested
 //! in arrays of pairs.
 
-use crate::evaluation::Errors;
+use agents::evaluation::MeanErrors;
 use common::teacher::{Demo, Procedure};
 use common::world::Cancel;
 use common::{Action, Episode, Outcomes, Space, World};
@@ -311,8 +311,8 @@ pub fn goal_distance(world: &World, episode: &Episode, space: Space, goal: &[f64
         .fold(None, |m: Option<f64>, d| Some(m.map_or(d, |m| m.min(d))))
 }
 
-/// Errors as a flat object: `{"all": e, "omega0": e0, ...}`.
-pub fn errors_map(e: &Errors) -> BTreeMap<&'static str, f64> {
+/// MeanErrors as a flat object: `{"all": e, "omega0": e0, ...}`.
+pub fn errors_map(e: &MeanErrors) -> BTreeMap<&'static str, f64> {
     let mut m = BTreeMap::new();
     m.insert("all", e.all);
     for (s, v) in &e.per_space {

@@ -3,7 +3,8 @@
 //! `sgim run --export-procedures` and read by `--transfer`. The channel's metadata names the setup, its spaces and its table, so that a
 //! dataset from an incompatible setup is refused before any learning starts.
 
-use crate::learner::TransferRecord;
+use agents::ProcedureRecord;
+use common::panic_guard::parse_guarded;
 use common::teacher::Procedure;
 use common::{Outcome, Outcomes, Space, World};
 use serde::{Deserialize, Serialize};
@@ -75,7 +76,7 @@ pub fn write(
     path: &Path,
     setup_name: &str,
     world: &World,
-    records: &[TransferRecord],
+    records: &[ProcedureRecord],
 ) -> Result<(), TransferError> {
     let file = std::fs::File::create(path).map_err(|e| TransferError::Io {
         file: path.to_path_buf(),
@@ -137,7 +138,7 @@ pub fn read(
     path: &Path,
     setup_name: &str,
     world: &World,
-) -> Result<Vec<TransferRecord>, TransferError> {
+) -> Result<Vec<ProcedureRecord>, TransferError> {
     let bytes =
         common::config::read_limited(path, common::config::MAX_DATASET_BYTES).map_err(|e| {
             TransferError::Io {
@@ -147,23 +148,8 @@ pub fn read(
         })?;
     // The mcap crate can panic on some corrupt files (an index out of range, found by the fuzz
     // job): such a file is refused like any other corrupt one.
-    guarded(path, || parse(path, setup_name, world, &bytes))
+    parse_guarded(path, || parse(path, setup_name, world, &bytes))
         .unwrap_or_else(|message| Err(mcap_err(path, message)))
-}
-
-/// Runs an MCAP parse, turning a panic inside the mcap crate into an error message.
-pub fn guarded<T>(path: &Path, parse: impl FnOnce() -> T) -> Result<T, String> {
-    std::panic::catch_unwind(std::panic::AssertUnwindSafe(parse)).map_err(|p| {
-        let why = p
-            .downcast_ref::<&str>()
-            .map(|s| s.to_string())
-            .or_else(|| p.downcast_ref::<String>().cloned())
-            .unwrap_or_else(|| "unknown".into());
-        format!(
-            "corrupt file: the MCAP reader failed on {} ({why})",
-            path.display()
-        )
-    })
 }
 
 fn parse(
@@ -171,7 +157,7 @@ fn parse(
     setup_name: &str,
     world: &World,
     bytes: &[u8],
-) -> Result<Vec<TransferRecord>, TransferError> {
+) -> Result<Vec<ProcedureRecord>, TransferError> {
     // A first pass over the records, chunks unopened: only uncompressed chunks are read.
     for rec in mcap::read::LinearReader::new(bytes).map_err(|e| mcap_err(path, e))? {
         if let mcap::records::Record::Chunk { header, .. } = rec.map_err(|e| mcap_err(path, e))? {
@@ -239,7 +225,7 @@ fn check(
     index: usize,
     world: &World,
     m: ProcedureMessage,
-) -> Result<TransferRecord, TransferError> {
+) -> Result<ProcedureRecord, TransferError> {
     let bad = |message: String| TransferError::Record {
         file: path.to_path_buf(),
         index,
@@ -280,7 +266,7 @@ fn check(
         values_ok(*s, v, "an outcome")?;
         outcomes.set(*s, Some(Outcome::new(v)));
     }
-    Ok(TransferRecord {
+    Ok(ProcedureRecord {
         procedure: Procedure {
             spaces: m.spaces,
             subgoals: m.subgoals,

@@ -2,11 +2,11 @@
 //! counts match the run, every message is JSON that has what its schema requires, a seed gives
 //! one file byte for byte, and recording changes nothing of the run.
 
-use agents::algorithm::AlgorithmConfig;
-use agents::record::{self, RecordConfig, Recorder};
-use agents::run::{self, RunContext, RunSpec};
-use agents::testbench::Testbench;
+use agents::AlgorithmConfig;
+use agents::Testbench;
 use common::{Action, Setup};
+use runner::record::{self, RecordConfig, Recorder};
+use runner::{outputs, Run, RunContext, RunSpec};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -127,7 +127,7 @@ fn read_back(path: &Path) -> BTreeMap<String, Vec<(u64, Value)>> {
 
 fn spec(iterations: usize, seed: u64) -> RunSpec {
     RunSpec {
-        algorithm: AlgorithmConfig::resolve("SGIM-PB").unwrap(),
+        algorithm: AlgorithmConfig::shipped("SGIM-PB").unwrap(),
         run: 0,
         iterations,
         seed,
@@ -141,7 +141,7 @@ fn recorded(
     spec: &RunSpec,
     path: &Path,
     trace_every: usize,
-) -> (run::RunOutput, record::RecordSummary) {
+) -> (runner::RunOutput, record::RecordSummary) {
     let config = RecordConfig {
         enabled: true,
         trace_every,
@@ -149,11 +149,15 @@ fn recorded(
     let mut rec = Recorder::create(
         path,
         ctx.setup.world(),
-        &run::record_meta(ctx, spec),
+        &runner::run::record_meta(ctx, spec),
         &config,
     )
     .unwrap();
-    let out = run::run_recorded(ctx, spec, None, &mut |_| {}, &mut rec).unwrap();
+    let out = Run::new(ctx, spec)
+        .recorder(&mut rec)
+        .execute()
+        .unwrap()
+        .output;
     (out, rec.finish().unwrap())
 }
 
@@ -267,7 +271,7 @@ fn a_seed_gives_one_record_and_recording_changes_nothing() {
     let ctx = context("planar-arm");
     let dir = scratch("seed");
     let s = RunSpec {
-        algorithm: AlgorithmConfig::resolve("GoalBabbling").unwrap(),
+        algorithm: AlgorithmConfig::shipped("GoalBabbling").unwrap(),
         ..spec(200, 3)
     };
     let (a, sa) = recorded(&ctx, &s, &dir.join("a.mcap"), 50);
@@ -279,10 +283,10 @@ fn a_seed_gives_one_record_and_recording_changes_nothing() {
     );
     assert_eq!(sa.messages, sb.messages);
     assert_eq!(sa.traced_episodes, 0, "no 3D replay for the planar arm");
-    let plain = run::run(&ctx, &s, None, &mut |_| {}).unwrap();
+    let plain = Run::new(&ctx, &s).execute().unwrap().output;
     assert_eq!(
-        run::csv_files(std::slice::from_ref(&a)),
-        run::csv_files(&[plain])
+        outputs::csv_files(std::slice::from_ref(&a)),
+        outputs::csv_files(&[plain])
     );
     let topics = read_back(&dir.join("a.mcap"));
     assert_eq!(topics["/episodes"].len(), 200);

@@ -2,12 +2,12 @@
 //! uninterrupted run of the same seed, byte for byte; a checkpoint of another run, or a corrupt
 //! one, is refused with an error that says why.
 
-use agents::algorithm::AlgorithmConfig;
-use agents::checkpoint::{self, CheckpointError};
-use agents::learner::TransferRecord;
-use agents::run::{self, CheckpointConfig, RunContext, RunOutput, RunSpec};
-use agents::testbench::Testbench;
+use agents::AlgorithmConfig;
+use agents::ProcedureRecord;
+use agents::Testbench;
 use common::Setup;
+use runner::checkpoint::{self, CheckpointError};
+use runner::{outputs, CheckpointConfig, Run, RunContext, RunOutput, RunSpec};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, OnceLock};
 
@@ -29,7 +29,7 @@ fn context() -> &'static RunContext {
 
 fn spec(algorithm: &str, iterations: usize, seed: u64) -> RunSpec {
     RunSpec {
-        algorithm: AlgorithmConfig::resolve(algorithm).unwrap(),
+        algorithm: AlgorithmConfig::shipped(algorithm).unwrap(),
         run: 0,
         iterations,
         seed,
@@ -56,10 +56,13 @@ impl Drop for Scratch {
     }
 }
 
-fn transfer() -> &'static [TransferRecord] {
-    static T: OnceLock<Vec<TransferRecord>> = OnceLock::new();
+fn transfer() -> &'static [ProcedureRecord] {
+    static T: OnceLock<Vec<ProcedureRecord>> = OnceLock::new();
     T.get_or_init(|| {
-        let out = run::run(context(), &spec("SGIM-PB", 300, 21), None, &mut |_| {}).unwrap();
+        let out = Run::new(context(), &spec("SGIM-PB", 300, 21))
+            .execute()
+            .unwrap()
+            .output;
         assert!(!out.procedures.is_empty());
         out.procedures
     })
@@ -68,8 +71,8 @@ fn transfer() -> &'static [TransferRecord] {
 /// Everything a run writes but its wall time.
 fn same(a: &RunOutput, b: &RunOutput, what: &str) {
     assert_eq!(
-        run::csv_files(std::slice::from_ref(a)),
-        run::csv_files(std::slice::from_ref(b)),
+        outputs::csv_files(std::slice::from_ref(a)),
+        outputs::csv_files(std::slice::from_ref(b)),
         "{what}: CSV files"
     );
     assert!(a.procedures == b.procedures, "{what}: procedure records");
@@ -97,47 +100,48 @@ fn resumes_identically(algorithm: &str, n: usize, stop: usize, seed: u64) {
     } else {
         None
     };
-    let whole = run::run(ctx, &s, tr, &mut |_| {}).unwrap();
+    let whole = Run::new(ctx, &s).transfer(tr).execute().unwrap().output;
     assert_eq!(whole.iterations, n);
 
     let dir = Scratch::new(&format!("{algorithm}-stop"));
-    let (part, stats) = run::run_resumable(
-        ctx,
-        &s,
-        tr,
-        &mut |_, it| it < stop,
-        None,
-        Some(&config(&dir.0, 0)),
-        None,
-    )
-    .unwrap();
+    let (part, stats) = Run::new(ctx, &s)
+        .transfer(tr)
+        .hook(&mut |_, it| it < stop)
+        .checkpoints(Some(&config(&dir.0, 0)))
+        .execute()
+        .map(|f| (f.output, f.checkpoints))
+        .unwrap();
     assert_eq!(part.iterations, stop);
     assert_eq!(stats.written, 1, "one checkpoint, when stopped");
     let c = checkpoint::read(&checkpoint::path_in(&dir.0)).unwrap();
     assert_eq!(c.done, stop);
     assert_eq!(c.arg("note"), Some("kept"));
-    let (resumed, stats) =
-        run::run_resumable(ctx, &s, tr, &mut |_, _| true, None, None, Some(c)).unwrap();
+    let (resumed, stats) = Run::new(ctx, &s)
+        .transfer(tr)
+        .resume(Some(c))
+        .execute()
+        .map(|f| (f.output, f.checkpoints))
+        .unwrap();
     assert_eq!(stats.resumed_from, Some(stop));
     same(&whole, &resumed, &format!("{algorithm} stopped at {stop}"));
 
     let dir = Scratch::new(&format!("{algorithm}-every"));
-    let (checkpointed, stats) = run::run_resumable(
-        ctx,
-        &s,
-        tr,
-        &mut |_, _| true,
-        None,
-        Some(&config(&dir.0, n / 2)),
-        None,
-    )
-    .unwrap();
+    let (checkpointed, stats) = Run::new(ctx, &s)
+        .transfer(tr)
+        .checkpoints(Some(&config(&dir.0, n / 2)))
+        .execute()
+        .map(|f| (f.output, f.checkpoints))
+        .unwrap();
     assert_eq!(stats.written, 1, "at n / 2, never after the last iteration");
     same(&whole, &checkpointed, &format!("{algorithm} checkpointed"));
     let c = checkpoint::read(&checkpoint::path_in(&dir.0)).unwrap();
     assert_eq!(c.done, n / 2);
-    let (resumed, _) =
-        run::run_resumable(ctx, &s, tr, &mut |_, _| true, None, None, Some(c)).unwrap();
+    let (resumed, _) = Run::new(ctx, &s)
+        .transfer(tr)
+        .resume(Some(c))
+        .execute()
+        .map(|f| (f.output, f.checkpoints))
+        .unwrap();
     same(
         &whole,
         &resumed,
@@ -173,22 +177,23 @@ fn the_teachers_baseline_resumes_bit_for_bit() {
 /// A checkpoint of SGIM-PB, seed 1, 400 iterations, stopped at 200.
 fn a_checkpoint(dir: &Path) -> PathBuf {
     let s = spec("SGIM-PB", 400, 1);
-    run::run_resumable(
-        context(),
-        &s,
-        None,
-        &mut |_, it| it < 200,
-        None,
-        Some(&config(dir, 0)),
-        None,
-    )
-    .unwrap();
+    Run::new(context(), &s)
+        .hook(&mut |_, it| it < 200)
+        .checkpoints(Some(&config(dir, 0)))
+        .execute()
+        .map(|f| (f.output, f.checkpoints))
+        .unwrap();
     checkpoint::path_in(dir)
 }
 
-fn resume_err(s: &RunSpec, tr: Option<&[TransferRecord]>, file: &Path) -> String {
+fn resume_err(s: &RunSpec, tr: Option<&[ProcedureRecord]>, file: &Path) -> String {
     let c = checkpoint::read(file).unwrap();
-    match run::run_resumable(context(), s, tr, &mut |_, _| true, None, None, Some(c)) {
+    match Run::new(context(), s)
+        .transfer(tr)
+        .resume(Some(c))
+        .execute()
+        .map(|f| (f.output, f.checkpoints))
+    {
         Ok(_) => panic!("resumed another run's checkpoint"),
         Err(e) => e.to_string(),
     }

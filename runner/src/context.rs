@@ -1,0 +1,54 @@
+//! What a run is given ([`RunContext`], shared by the runs of an experiment), what it is
+//! ([`RunSpec`]), and the rows it accumulates besides its learner ([`RunRows`]): the three things a
+//! checkpoint fingerprints or keeps, apart from the loop that runs ([`crate::run`]).
+
+use agents::evaluation::MeanErrors;
+use agents::{AlgorithmConfig, Testbench};
+use common::teacher::Teacher;
+use common::{DriverFactory, Setup, Space};
+use std::sync::Arc;
+
+/// What a run is given, shared by the runs of an experiment.
+pub struct RunContext {
+    /// The robot driver, when it is not the setup's own (`Setup::driver`): drivers that need
+    /// more than the setup, such as a real robot's over the network, come from here.
+    pub driver: Option<DriverFactory>,
+    pub setup: Setup,
+    pub teachers: Vec<Arc<dyn Teacher>>,
+    pub testbench: Arc<Testbench>,
+}
+
+/// One run's settings.
+#[derive(Debug, Clone)]
+pub struct RunSpec {
+    pub algorithm: AlgorithmConfig,
+    /// The `run` column: the run's number within its algorithm.
+    pub run: usize,
+    pub iterations: usize,
+    pub seed: u64,
+    pub evaluate_every: usize,
+    /// Goals per space evaluated in execution mode.
+    pub execution_sample: usize,
+}
+
+/// The rows a run accumulates besides its learner (its evaluations, executions and choices), and
+/// the evaluation's own generator: what a checkpoint keeps of the run itself.
+pub struct RunRows {
+    pub(crate) evaluations: Vec<(usize, MeanErrors)>,
+    pub(crate) executions: Vec<(usize, MeanErrors)>,
+    pub(crate) choices: Vec<(usize, Space, String)>,
+    /// Evaluating draws from this generator, never the learner's: evaluating changes no run.
+    pub(crate) eval_rng: common::Rng,
+}
+
+impl RunRows {
+    /// No rows yet, for a run of `spec`.
+    pub(crate) fn new(spec: &RunSpec) -> RunRows {
+        RunRows {
+            evaluations: Vec::new(),
+            executions: Vec::new(),
+            choices: Vec::with_capacity(spec.iterations),
+            eval_rng: common::seeded_rng(spec.seed ^ 0x5eed_e7a1),
+        }
+    }
+}
