@@ -1,0 +1,180 @@
+//! The MCAP file itself: its schemas, channels and metadata, and the summary of what it holds.
+
+use super::{messages, scene, RecordError};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+/// Bumped whenever a channel's message layout changes.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// What a finished record holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordSummary {
+    pub path: PathBuf,
+    pub bytes: u64,
+    /// Messages per topic.
+    pub messages: BTreeMap<String, u64>,
+    pub traced_episodes: usize,
+    /// CPU time of the writer thread (Linux; `None` elsewhere): what recording costs a machine
+    /// whose cores are all busy.
+    pub writer_cpu_seconds: Option<f64>,
+    /// Time the learner's thread spent handing items to the recorder, waits on a full queue
+    /// included: what recording costs a run when a core is free for the writer.
+    pub learner_seconds: f64,
+}
+
+/// This thread's CPU time from /proc (Linux), in seconds.
+fn thread_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    // Fields after the command name (which may hold spaces) : state is field 3, utime 14, stime 15.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    // USER_HZ is 100 on every Linux this project runs on.
+    Some(ticks / 100.0)
+}
+
+fn mcap_err(file: &Path, e: impl std::fmt::Display) -> RecordError {
+    RecordError::Mcap {
+        file: file.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// One channel of the file: messages need its id and their count as their sequence number.
+struct Channel {
+    topic: &'static str,
+    id: u16,
+    written: u32,
+}
+
+/// The MCAP file and its channels: the one place that writes into a record.
+pub(super) struct Sink {
+    writer: mcap::Writer<BufWriter<std::fs::File>>,
+    path: PathBuf,
+    channels: Vec<Channel>,
+    /// Reused for every message encoded here, so that writing allocates nothing.
+    scratch: Vec<u8>,
+}
+
+impl Sink {
+    /// Creates `path` with a channel per topic and the `sgim.run` metadata record, the format's
+    /// version included.
+    pub(super) fn create(
+        path: &Path,
+        topics: &[&'static str],
+        mut metadata: BTreeMap<String, String>,
+    ) -> Result<Sink, RecordError> {
+        metadata.insert("format".into(), FORMAT_VERSION.to_string());
+        let file = std::fs::File::create(path).map_err(|source| RecordError::Create {
+            file: path.to_path_buf(),
+            source,
+        })?;
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            // One thread per record: zstd's own workers would take the cores the runs use.
+            .compression_threads(0)
+            .compression_level(1)
+            .create(BufWriter::new(file))
+            .map_err(|e| mcap_err(path, e))?;
+        let mut channels = Vec::new();
+        for &topic in topics {
+            let (name, schema) = messages::schema(topic)
+                .or_else(|| scene::schema(topic))
+                .ok_or_else(|| mcap_err(path, format!("no schema for {topic}")))?;
+            let text = serde_json::to_vec(&schema).map_err(|e| mcap_err(path, e))?;
+            let schema_id = writer
+                .add_schema(name, "jsonschema", &text)
+                .map_err(|e| mcap_err(path, e))?;
+            let id = writer
+                .add_channel(schema_id, topic, "json", &BTreeMap::new())
+                .map_err(|e| mcap_err(path, e))?;
+            channels.push(Channel {
+                topic,
+                id,
+                written: 0,
+            });
+        }
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: "sgim.run".into(),
+                metadata,
+            })
+            .map_err(|e| mcap_err(path, e))?;
+        Ok(Sink {
+            writer,
+            path: path.to_path_buf(),
+            channels,
+            scratch: Vec::with_capacity(4096),
+        })
+    }
+
+    /// Writes a message already encoded as JSON (a topic without a channel is skipped).
+    pub(super) fn write_encoded(
+        &mut self,
+        topic: &str,
+        t_ns: u64,
+        data: &[u8],
+    ) -> Result<(), RecordError> {
+        let Some(channel) = self.channels.iter_mut().find(|c| c.topic == topic) else {
+            return Ok(());
+        };
+        self.writer
+            .write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: channel.id,
+                    sequence: channel.written,
+                    log_time: t_ns,
+                    publish_time: t_ns,
+                },
+                data,
+            )
+            .map_err(|e| mcap_err(&self.path, e))?;
+        channel.written += 1;
+        Ok(())
+    }
+
+    /// Writes a message: coordinates to five decimals (`five_decimals`, the 3D channels), or
+    /// every number in full (evaluations).
+    pub(super) fn write<T: Serialize>(
+        &mut self,
+        topic: &str,
+        t_ns: u64,
+        msg: &T,
+        five_decimals: bool,
+    ) -> Result<(), RecordError> {
+        let mut buf = std::mem::take(&mut self.scratch);
+        buf.clear();
+        let encoded = if five_decimals {
+            messages::to_writer(&mut buf, msg)
+        } else {
+            serde_json::to_writer(&mut buf, msg)
+        };
+        let r = encoded
+            .map_err(|e| mcap_err(&self.path, e))
+            .and_then(|()| self.write_encoded(topic, t_ns, &buf));
+        self.scratch = buf;
+        r
+    }
+
+    /// Closes the file. Called on the thread that wrote it, whose CPU time the summary holds.
+    pub(super) fn finish(mut self, traced_episodes: usize) -> Result<RecordSummary, RecordError> {
+        self.writer.finish().map_err(|e| mcap_err(&self.path, e))?;
+        drop(self.writer);
+        let bytes = std::fs::metadata(&self.path).map_or(0, |m| m.len());
+        Ok(RecordSummary {
+            path: self.path,
+            bytes,
+            messages: self
+                .channels
+                .iter()
+                .map(|c| (c.topic.to_string(), c.written as u64))
+                .collect(),
+            traced_episodes,
+            writer_cpu_seconds: thread_cpu_seconds(),
+            learner_seconds: 0.0,
+        })
+    }
+}
