@@ -1,10 +1,10 @@
 //! The record of one given action, what `sgim record` writes: the same file as a run's, with a
 //! single episode and its 3D replay, written on the caller's thread.
 
-use super::batch::Batch;
-use super::encoder::{Encoder, EpisodeView};
-use super::mcap_file::{RecordSummary, Sink};
-use super::writer::Track;
+use super::batch::EncodedBatch;
+use super::encoder::{EpisodeEncoder, EpisodeView};
+use super::mcap_file::{McapFile, RecordSummary};
+use super::writer::RecordWriter;
 use super::{messages, scene, RecordError};
 use common::{Action, Episode, Setup};
 use std::collections::BTreeMap;
@@ -29,10 +29,10 @@ pub fn record_action(
     } else {
         vec![messages::EPISODES]
     };
-    let file = Sink::create(path, &topics, metadata)?;
-    let mut writer = Track::new(file, world.clone(), 1);
-    let mut encoder = Encoder::new(world.clone(), 1);
-    let mut batch = Batch::default();
+    let file = McapFile::create(path, &topics, metadata)?;
+    let mut writer = RecordWriter::new(file, world.clone(), 1);
+    let mut encoder = EpisodeEncoder::new(world.clone(), 1);
+    let mut batch = EncodedBatch::default();
     encoder.episode(
         &EpisodeView {
             iteration: 0,

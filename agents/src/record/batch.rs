@@ -7,7 +7,7 @@ use serde::Serialize;
 
 /// Episodes handed to the writer thread at once: waking a thread costs tens of microseconds on a
 /// busy machine, a batch pays it once (docs/records.md).
-pub(super) const BATCH: usize = 64;
+pub(super) const BATCH_EPISODES: usize = 64;
 
 /// An episode to replay in 3D, from `t0`.
 pub(super) struct TraceJob {
@@ -19,7 +19,7 @@ pub(super) struct TraceJob {
 
 /// An evaluation and its interest-map snapshot, left for the writer to encode: evaluations keep
 /// every number in full, not the learner's side's five decimals.
-pub(super) struct EvaluationItem {
+pub(super) struct EvaluationJob {
     pub t: u64,
     pub iteration: usize,
     pub coverage: Errors,
@@ -28,45 +28,45 @@ pub(super) struct EvaluationItem {
 }
 
 /// One thing for the writer to write into the file; a batch holds them in log-time order.
-pub(super) enum Entry {
+pub(super) enum PendingWrite {
     /// A message already encoded in the batch's `data[start..end]`.
-    Msg {
+    Encoded {
         topic: &'static str,
         t: u64,
         start: usize,
         end: usize,
     },
     Trace(TraceJob),
-    Evaluation(EvaluationItem),
+    Evaluation(EvaluationJob),
 }
 
 /// Messages encoded by the learner's side, and the work left for the writer: one buffer for all
 /// the messages, so that a batch is a few allocations, reused batch after batch.
-pub(super) struct Batch {
+pub(super) struct EncodedBatch {
     pub data: Vec<u8>,
-    pub writes: Vec<Entry>,
+    pub writes: Vec<PendingWrite>,
     pub episodes: usize,
 }
 
-impl Default for Batch {
+impl Default for EncodedBatch {
     fn default() -> Self {
         // Room for a batch of long procedural episodes without growing.
-        Batch {
-            data: Vec::with_capacity(BATCH * 4096),
-            writes: Vec::with_capacity(2 * BATCH),
+        EncodedBatch {
+            data: Vec::with_capacity(BATCH_EPISODES * 4096),
+            writes: Vec::with_capacity(2 * BATCH_EPISODES),
             episodes: 0,
         }
     }
 }
 
-impl Batch {
+impl EncodedBatch {
     /// Encodes a message into the batch.
     pub(super) fn push<T: Serialize>(&mut self, topic: &'static str, t: u64, msg: &T) {
         let start = self.data.len();
         // Writing JSON into a Vec fails only for maps with non-string keys, which no message
         // has: such a message would be dropped, never half-written.
         if messages::to_writer(&mut self.data, msg).is_ok() {
-            self.writes.push(Entry::Msg {
+            self.writes.push(PendingWrite::Encoded {
                 topic,
                 t,
                 start,

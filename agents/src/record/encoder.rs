@@ -1,14 +1,14 @@
 //! The learner's side of a record: the simulated clock and each episode's encoding, done while
 //! the episode is still in the learner's cache.
 
-use super::batch::{Batch, Entry, TraceJob};
+use super::batch::{EncodedBatch, PendingWrite, TraceJob};
 use super::messages::{self, AnswerMsg, EpisodeMsg, RequestMsg};
-use super::recording_teacher::Exchange;
+use super::recording_teacher::AnsweredRequest;
 use common::teacher::Procedure;
 use common::{Action, Episode, Space, World};
 
 /// One second of simulated time: an episode's log time when it is not replayed in 3D.
-pub(super) const SECOND: u64 = 1_000_000_000;
+pub(super) const SECOND_NS: u64 = 1_000_000_000;
 
 /// One episode as the record sees it, whether a learner's or a given action's.
 pub(super) struct EpisodeView<'a> {
@@ -28,8 +28,9 @@ pub(super) fn dt_ns(arm: &common::embodiment::YumiArm) -> u64 {
     (arm.spec().dmp.dt * 1e9).round().max(1.0) as u64
 }
 
-/// The learner's side: the simulated clock and the episodes' encoding.
-pub(super) struct Encoder {
+/// The learner's side: the simulated clock, and the episodes' encoding, done on the learner's
+/// thread because handing the writer the episodes themselves costs more.
+pub(super) struct EpisodeEncoder {
     pub world: World,
     /// Whether traced episodes are replayed (a YuMi world and `trace_every > 0`).
     replays: bool,
@@ -39,14 +40,14 @@ pub(super) struct Encoder {
     primitive_ns: u64,
 }
 
-impl Encoder {
-    pub(super) fn new(world: World, trace_every: usize) -> Encoder {
+impl EpisodeEncoder {
+    pub(super) fn new(world: World, trace_every: usize) -> EpisodeEncoder {
         let yumi = world.embodiment().as_yumi();
-        let primitive_ns = yumi.map_or(SECOND, |arm| {
+        let primitive_ns = yumi.map_or(SECOND_NS, |arm| {
             let dmp = arm.spec().dmp;
             dt_ns(arm) * dmp.steps() as u64
         });
-        Encoder {
+        EpisodeEncoder {
             replays: yumi.is_some() && trace_every > 0,
             world,
             trace_every,
@@ -57,14 +58,19 @@ impl Encoder {
 
     /// Encodes an episode and the demonstration requests it made into `out`, with its replay
     /// when it is traced, and moves the clock past it.
-    pub(super) fn episode(&mut self, v: &EpisodeView, answered: &[Exchange], out: &mut Batch) {
+    pub(super) fn episode(
+        &mut self,
+        v: &EpisodeView,
+        answered: &[AnsweredRequest],
+        out: &mut EncodedBatch,
+    ) {
         let t0 = self.clock_ns;
         let traced = self.replays && v.iteration.is_multiple_of(self.trace_every.max(1));
         self.clock_ns += if traced {
             // Room for every primitive at real speed, and a second to look at the end.
-            v.action.len() as u64 * self.primitive_ns + SECOND
+            v.action.len() as u64 * self.primitive_ns + SECOND_NS
         } else {
-            SECOND
+            SECOND_NS
         };
         let final_outcomes = v.episode.final_outcomes();
         out.push(
@@ -113,7 +119,7 @@ impl Encoder {
             );
         }
         if traced {
-            out.writes.push(Entry::Trace(TraceJob {
+            out.writes.push(PendingWrite::Trace(TraceJob {
                 t0,
                 action: v.action.clone(),
                 goal: v.goal.map(|(s, g)| (s, g.to_vec())),

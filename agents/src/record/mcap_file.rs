@@ -51,7 +51,7 @@ struct Channel {
 }
 
 /// The MCAP file and its channels: the one place that writes into a record.
-pub(super) struct Sink {
+pub(super) struct McapFile {
     writer: mcap::Writer<BufWriter<std::fs::File>>,
     path: PathBuf,
     channels: Vec<Channel>,
@@ -59,14 +59,14 @@ pub(super) struct Sink {
     scratch: Vec<u8>,
 }
 
-impl Sink {
+impl McapFile {
     /// Creates `path` with a channel per topic and the `sgim.run` metadata record, the format's
     /// version included.
     pub(super) fn create(
         path: &Path,
         topics: &[&'static str],
         mut metadata: BTreeMap<String, String>,
-    ) -> Result<Sink, RecordError> {
+    ) -> Result<McapFile, RecordError> {
         metadata.insert("format".into(), FORMAT_VERSION.to_string());
         let file = std::fs::File::create(path).map_err(|source| RecordError::Create {
             file: path.to_path_buf(),
@@ -103,7 +103,7 @@ impl Sink {
                 metadata,
             })
             .map_err(|e| mcap_err(path, e))?;
-        Ok(Sink {
+        Ok(McapFile {
             writer,
             path: path.to_path_buf(),
             channels,

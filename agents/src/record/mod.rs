@@ -53,4 +53,4 @@ pub use config::{RecordConfig, DEFAULT_TRACE_EVERY};
 pub use error::RecordError;
 pub use mcap_file::{RecordSummary, FORMAT_VERSION};
 pub use recorder::{Recorder, RunMeta};
-pub use snapshot::snapshot;
+pub use snapshot::interest_map_snapshot;

@@ -1,13 +1,13 @@
 //! The learner's handle on a run's record: it wraps the run's teachers, encodes each episode
 //! and hands full batches to the writer thread.
 
-use super::batch::{Batch, Entry, EvaluationItem, BATCH};
+use super::batch::{EncodedBatch, EvaluationJob, PendingWrite, BATCH_EPISODES};
 use super::config::RecordConfig;
-use super::encoder::{Encoder, EpisodeView};
-use super::mcap_file::{RecordSummary, Sink};
-use super::recording_teacher::{Exchanges, RecordingTeacher};
-use super::snapshot::snapshot;
-use super::writer::{write_loop, Track};
+use super::encoder::{EpisodeEncoder, EpisodeView};
+use super::mcap_file::{McapFile, RecordSummary};
+use super::recording_teacher::{AnsweredRequests, RecordingTeacher};
+use super::snapshot::interest_map_snapshot;
+use super::writer::{write_loop, RecordWriter};
 use super::{messages, scene, RecordError};
 use crate::evaluation::Errors;
 use crate::learner::{EpisodeReport, Learner};
@@ -21,7 +21,7 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 
 /// Batches queued for the writer thread before the learner waits for it.
-const QUEUE: usize = 16;
+const QUEUED_BATCHES: usize = 16;
 
 /// What a run is, written as the file's `sgim.run` metadata record.
 #[derive(Debug, Clone)]
@@ -62,16 +62,16 @@ fn learner_topics(with_scene: bool) -> Vec<&'static str> {
 /// Records one run into an MCAP file, from a writer thread of its own.
 pub struct Recorder {
     path: PathBuf,
-    encoder: Encoder,
-    tx: Option<SyncSender<Batch>>,
+    encoder: EpisodeEncoder,
+    tx: Option<SyncSender<EncodedBatch>>,
     /// Batches the writer has emptied, for `pending` to reuse.
-    recycled: Receiver<Batch>,
+    recycled: Receiver<EncodedBatch>,
     thread: Option<JoinHandle<Result<RecordSummary, RecordError>>>,
-    answered: Exchanges,
+    answered: AnsweredRequests,
     /// (name, kind) of the learner's strategies, by index.
     strategies: Vec<(String, StrategyKind)>,
-    /// The batch being filled, handed over when it holds `BATCH` episodes.
-    pending: Batch,
+    /// The batch being filled, handed over when it holds `BATCH_EPISODES` episodes.
+    pending: EncodedBatch,
     /// Time spent in the recorder on the learner's thread.
     learner_time: std::time::Duration,
 }
@@ -102,9 +102,9 @@ impl Recorder {
                 .collect::<Vec<_>>()
                 .join(","),
         );
-        let file = Sink::create(path, &learner_topics(with_scene), metadata)?;
-        let writer = Track::new(file, world.clone(), config.trace_every);
-        let (tx, rx) = sync_channel(QUEUE);
+        let file = McapFile::create(path, &learner_topics(with_scene), metadata)?;
+        let writer = RecordWriter::new(file, world.clone(), config.trace_every);
+        let (tx, rx) = sync_channel(QUEUED_BATCHES);
         let (recycle, recycled) = channel();
         let thread = std::thread::Builder::new()
             .name("sgim-record".into())
@@ -115,13 +115,13 @@ impl Recorder {
             })?;
         Ok(Recorder {
             path: path.to_path_buf(),
-            encoder: Encoder::new(world.clone(), config.trace_every),
+            encoder: EpisodeEncoder::new(world.clone(), config.trace_every),
             tx: Some(tx),
             recycled,
             thread: Some(thread),
             answered: Arc::new(Mutex::new(Vec::new())),
             strategies: Vec::new(),
-            pending: Batch::default(),
+            pending: EncodedBatch::default(),
             learner_time: std::time::Duration::ZERO,
         })
     }
@@ -187,7 +187,7 @@ impl Recorder {
             episode: &report.episode,
         };
         self.encoder.episode(&view, &answered, &mut self.pending);
-        if self.pending.episodes >= BATCH {
+        if self.pending.episodes >= BATCH_EPISODES {
             self.flush();
         }
         self.learner_time += start.elapsed();
@@ -202,19 +202,21 @@ impl Recorder {
         learner: &Learner,
     ) {
         let start = std::time::Instant::now();
-        let map = snapshot(
+        let map = interest_map_snapshot(
             iteration,
             learner.interest_map(),
             learner.strategies(),
             &self.encoder.world,
         );
-        self.pending.writes.push(Entry::Evaluation(EvaluationItem {
-            t: self.encoder.clock_ns,
-            iteration,
-            coverage: coverage.clone(),
-            execution: execution.clone(),
-            map,
-        }));
+        self.pending
+            .writes
+            .push(PendingWrite::Evaluation(EvaluationJob {
+                t: self.encoder.clock_ns,
+                iteration,
+                coverage: coverage.clone(),
+                execution: execution.clone(),
+                map,
+            }));
         self.learner_time += start.elapsed();
     }
 

@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 
 /// One demonstration request and its answer, kept until the episode that made it is recorded.
 #[derive(Debug, Clone)]
-pub(super) struct Exchange {
+pub(super) struct AnsweredRequest {
     pub teacher: String,
     pub space: Space,
     pub goal: Vec<f64>,
@@ -16,17 +16,17 @@ pub(super) struct Exchange {
 
 /// The requests answered since the last recorded episode, shared by the run's wrapped teachers
 /// and the recorder.
-pub(super) type Exchanges = Arc<Mutex<Vec<Exchange>>>;
+pub(super) type AnsweredRequests = Arc<Mutex<Vec<AnsweredRequest>>>;
 
 /// A teacher that notes every request and answer for the record, and otherwise is its inner
 /// teacher.
 pub(super) struct RecordingTeacher {
     inner: Arc<dyn Teacher>,
-    answered: Exchanges,
+    answered: AnsweredRequests,
 }
 
 impl RecordingTeacher {
-    pub(super) fn new(inner: Arc<dyn Teacher>, answered: Exchanges) -> RecordingTeacher {
+    pub(super) fn new(inner: Arc<dyn Teacher>, answered: AnsweredRequests) -> RecordingTeacher {
         RecordingTeacher { inner, answered }
     }
 }
@@ -38,7 +38,7 @@ impl Teacher for RecordingTeacher {
 
     fn demonstrate(&self, space: Space, goal: &[f64]) -> Result<Demo, TeacherError> {
         let answer = self.inner.demonstrate(space, goal);
-        let request = Exchange {
+        let request = AnsweredRequest {
             teacher: self.inner.info().name.clone(),
             space,
             goal: goal.to_vec(),

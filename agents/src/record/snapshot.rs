@@ -6,7 +6,7 @@ use crate::strategy::Strategy;
 use common::World;
 
 /// The interest map's regions, bounds in each space's units.
-pub fn snapshot(
+pub fn interest_map_snapshot(
     iteration: usize,
     map: &InterestMap,
     strategies: &[Strategy],

@@ -1,18 +1,19 @@
 //! The writer's side of a record: it writes the learner's batches into the file and replays the
 //! traced episodes in 3D, on a thread of its own during a run.
 
-use super::batch::{Batch, Entry, EvaluationItem, TraceJob};
+use super::batch::{EncodedBatch, EvaluationJob, PendingWrite, TraceJob};
 use super::encoder::dt_ns;
-use super::mcap_file::{RecordSummary, Sink};
+use super::mcap_file::{McapFile, RecordSummary};
 use super::messages::{self, EvaluationMsg};
 use super::scene::{self, Scene, TableView};
 use super::RecordError;
 use common::World;
 use std::sync::mpsc::{Receiver, Sender};
 
-/// The writer's side: the file and the 3D scene.
-pub(super) struct Track {
-    file: Sink,
+/// The writer's side: the file and the 3D scene, so that compressing, writing and replaying stay
+/// off the learner's thread.
+pub(super) struct RecordWriter {
+    file: McapFile,
     world: World,
     /// The 3D scene, for a YuMi world that replays episodes.
     scene: Option<Scene>,
@@ -20,10 +21,10 @@ pub(super) struct Track {
     traced: usize,
 }
 
-impl Track {
-    pub(super) fn new(file: Sink, world: World, trace_every: usize) -> Track {
+impl RecordWriter {
+    pub(super) fn new(file: McapFile, world: World, trace_every: usize) -> RecordWriter {
         let yumi = world.embodiment().as_yumi();
-        Track {
+        RecordWriter {
             scene: yumi.filter(|_| trace_every > 0).map(Scene::new),
             file,
             world,
@@ -32,17 +33,17 @@ impl Track {
     }
 
     /// Writes everything `batch` holds, in its order, and leaves it without writes.
-    pub(super) fn write(&mut self, batch: &mut Batch) -> Result<(), RecordError> {
+    pub(super) fn write(&mut self, batch: &mut EncodedBatch) -> Result<(), RecordError> {
         for pending in batch.writes.drain(..) {
             match pending {
-                Entry::Msg {
+                PendingWrite::Encoded {
                     topic,
                     t,
                     start,
                     end,
                 } => self.file.write_encoded(topic, t, &batch.data[start..end])?,
-                Entry::Trace(job) => self.trace(&job)?,
-                Entry::Evaluation(ev) => self.evaluation(&ev)?,
+                PendingWrite::Trace(job) => self.trace(&job)?,
+                PendingWrite::Evaluation(ev) => self.evaluation(&ev)?,
             }
         }
         Ok(())
@@ -123,7 +124,7 @@ impl Track {
         Ok(())
     }
 
-    fn evaluation(&mut self, e: &EvaluationItem) -> Result<(), RecordError> {
+    fn evaluation(&mut self, e: &EvaluationJob) -> Result<(), RecordError> {
         self.file.write(
             messages::EVALUATION,
             e.t,
@@ -146,9 +147,9 @@ impl Track {
 /// The writer thread's body: writes every batch it receives until the recorder hangs up, then
 /// closes the file.
 pub(super) fn write_loop(
-    mut writer: Track,
-    rx: Receiver<Batch>,
-    recycle: Sender<Batch>,
+    mut writer: RecordWriter,
+    rx: Receiver<EncodedBatch>,
+    recycle: Sender<EncodedBatch>,
 ) -> Result<RecordSummary, RecordError> {
     let mut result = Ok(());
     // On an error, keep draining the channel so that the learner never blocks on a full queue;
