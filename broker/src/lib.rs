@@ -1,46 +1,38 @@
 //! The fleet broker (`sgim broker`): the teacher registry ([`registry`]), the router of
-//! demonstration requests (this file), the dataset store ([`store`]) with its batch and live
+//! demonstration requests (`router`), the dataset store ([`store`]) with its batch and live
 //! queries, and the live-transfer teacher ([`live`]). Every key it serves is in
 //! `common::wire::keys`; docs/protocol.md says what each carries.
 //!
 //! Everything runs in zenoh's callbacks, none of which waits: a forwarded request is a get whose
 //! reply callback answers the learner, and whose end without a reply (the teacher's timeout)
-//! answers `Error Timeout`.
+//! answers `Error Timeout`. [`Broker::start`] declares one callback per key, each a function of
+//! this file (or of `router`), all sharing one `state::Shared`.
 
+mod config;
 pub mod live;
 pub mod registry;
+mod router;
+mod state;
 pub mod store;
 
-use common::wire::{
-    self, keys, DatasetAck, DemoRequest, ErrorCode, Message, ProcedureRecords, TeacherList,
-    LIVE_TRANSFER_TEACHER,
-};
+pub use config::BrokerConfig;
+
+use common::wire::{self, keys, DatasetAck, ErrorCode, Message, ProcedureRecords, TeacherList};
 use fleet::exchange;
 use registry::Registry;
 use serde::Serialize;
+use state::{Counters, Outgoing, Shared};
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
-use std::time::Duration;
 use store::{Appended, Store, StoreError};
 use thiserror::Error;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::Subscriber;
 use zenoh::qos::CongestionControl;
 use zenoh::query::{Query, Queryable, Reply};
-use zenoh::sample::SampleKind;
+use zenoh::sample::{Sample, SampleKind};
 use zenoh::{Session, Wait};
-
-#[derive(Debug, Clone)]
-pub struct BrokerConfig {
-    /// Folder of the dataset files.
-    pub store: PathBuf,
-    /// How long a forwarded request waits for its teacher.
-    pub forward_timeout: Duration,
-    /// How long the registry waits for a new teacher's announcement.
-    pub info_timeout: Duration,
-}
 
 #[derive(Debug, Error)]
 pub enum BrokerError {
@@ -50,23 +42,14 @@ pub enum BrokerError {
     Zenoh { what: String, message: String },
 }
 
-fn zerr(what: &str, e: impl std::fmt::Display) -> BrokerError {
-    BrokerError::Zenoh {
-        what: what.to_string(),
-        message: e.to_string(),
+impl BrokerError {
+    /// `what` could not be set up at start (a zenoh declaration, or the output thread).
+    fn zenoh(what: &str, e: impl std::fmt::Display) -> BrokerError {
+        BrokerError::Zenoh {
+            what: what.to_string(),
+            message: e.to_string(),
+        }
     }
-}
-
-#[derive(Debug, Default)]
-struct Counters {
-    requests: AtomicU64,
-    answered: AtomicU64,
-    teacher_errors: AtomicU64,
-    timeouts: AtomicU64,
-    no_teacher: AtomicU64,
-    live_answered: AtomicU64,
-    dataset_queries: AtomicU64,
-    bad_frames: AtomicU64,
 }
 
 /// What the broker did, for its summary.json.
@@ -93,41 +76,6 @@ pub struct DatasetStats {
     pub totals: Appended,
 }
 
-struct Shared {
-    session: Session,
-    config: BrokerConfig,
-    /// Timeout replies and acknowledgements go out from their own thread: a timeout reply is
-    /// made when zenoh drops a finished get's callback, with its own locks held, and replying
-    /// from there deadlocks the session; acknowledgements follow fsyncs, off zenoh's threads.
-    out: Mutex<mpsc::Sender<Outgoing>>,
-    registry: Registry,
-    store: Mutex<Store>,
-    counters: Counters,
-    /// One querier per teacher's demo key, declared at its first request.
-    queriers: Mutex<BTreeMap<String, Arc<zenoh::query::Querier<'static>>>>,
-}
-
-enum Outgoing {
-    Reply(Query, Message),
-    Put(String, Message),
-}
-
-impl Shared {
-    fn send(&self, o: Outgoing) {
-        let out = self.out.lock().unwrap_or_else(|p| p.into_inner());
-        let _ = out.send(o);
-    }
-
-    fn store(&self) -> std::sync::MutexGuard<'_, Store> {
-        self.store.lock().unwrap_or_else(|p| p.into_inner())
-    }
-
-    fn bad_frame(&self, what: &str, e: &dyn std::fmt::Display) {
-        self.counters.bad_frames.fetch_add(1, Ordering::Relaxed);
-        tracing::warn!("refused {what}: {e}");
-    }
-}
-
 /// A running broker; [`Broker::stop`] finishes its files.
 pub struct Broker {
     shared: Arc<Shared>,
@@ -143,25 +91,8 @@ impl Broker {
         let s2 = session.clone();
         std::thread::Builder::new()
             .name("broker-out".into())
-            .spawn(move || {
-                for o in out_rx {
-                    match o {
-                        Outgoing::Reply(q, m) => demo_reply(&q, &m),
-                        Outgoing::Put(key, m) => {
-                            let sent = wire::encode(&m).map_err(|e| e.to_string()).and_then(|f| {
-                                s2.put(&key, f)
-                                    .congestion_control(CongestionControl::Block)
-                                    .wait()
-                                    .map_err(|e| e.to_string())
-                            });
-                            if let Err(e) = sent {
-                                tracing::warn!("put on {key}: {e}");
-                            }
-                        }
-                    }
-                }
-            })
-            .map_err(|e| zerr("starting the output thread", e))?;
+            .spawn(move || send_outgoing(&s2, out_rx))
+            .map_err(|e| BrokerError::zenoh("starting the output thread", e))?;
         let shared = Arc::new(Shared {
             session: session.clone(),
             config,
@@ -180,84 +111,36 @@ impl Broker {
                 .liveliness()
                 .declare_subscriber(keys::teacher_tokens())
                 .history(true)
-                .callback(move |sample| {
-                    let Some(name) = registry::name_of_token(sample.key_expr().as_str()) else {
-                        return;
-                    };
-                    match sample.kind() {
-                        SampleKind::Put => {
-                            s.registry.arrived(name);
-                            ask_announcement(&s, name);
-                        }
-                        SampleKind::Delete => s.registry.left(name),
-                    }
-                })
+                .callback(move |sample| teacher_token(&s, &sample))
                 .wait()
-                .map_err(|e| zerr("liveliness subscriber", e))?,
+                .map_err(|e| BrokerError::zenoh("liveliness subscriber", e))?,
         );
 
         let s = shared.clone();
         queryables.push(
             session
                 .declare_queryable(keys::broker_demo())
-                .callback(move |q| route(&s, q))
+                .callback(move |q| router::route(&s, q))
                 .wait()
-                .map_err(|e| zerr("demo queryable", e))?,
+                .map_err(|e| BrokerError::zenoh("demo queryable", e))?,
         );
 
         let s = shared.clone();
         queryables.push(
             session
                 .declare_queryable(keys::broker_teachers())
-                .callback(move |q| {
-                    let list = TeacherList {
-                        teachers: s.registry.live(),
-                    };
-                    exchange::reply(&q, &Message::TeacherList(list));
-                })
+                .callback(move |q| teachers_query(&s, &q))
                 .wait()
-                .map_err(|e| zerr("teachers queryable", e))?,
+                .map_err(|e| BrokerError::zenoh("teachers queryable", e))?,
         );
 
         let s = shared.clone();
         subscribers.push(
             session
                 .declare_subscriber(keys::all_dataset_records())
-                .callback(move |sample| {
-                    let key = sample.key_expr().as_str();
-                    let learner = keys::learner_in(key, "datasets", "records");
-                    match exchange::decode(Some(sample.payload())) {
-                        Ok(Message::ProcedureRecords(b)) if Some(b.learner.as_str()) == learner => {
-                            let learner = b.learner.clone();
-                            let mut store = s.store();
-                            match store.append(b) {
-                                Ok(a) => {
-                                    let next_seq = store.datasets[&learner].records.len() as u64;
-                                    drop(store);
-                                    if let Ok(key) = keys::dataset_ack(&learner) {
-                                        let ack = DatasetAck {
-                                            learner,
-                                            next_seq,
-                                            gap: a.refused > 0,
-                                        };
-                                        s.send(Outgoing::Put(key, Message::DatasetAck(ack)));
-                                    }
-                                }
-                                Err(e) => tracing::error!("dataset {learner}: {e}"),
-                            }
-                        }
-                        Ok(m) => s.bad_frame(
-                            &format!("a frame on {key}"),
-                            &format!(
-                                "{} (a ProcedureRecords of the key's learner expected)",
-                                exchange::message_name(&m)
-                            ),
-                        ),
-                        Err(e) => s.bad_frame(&format!("a frame on {key}"), &e),
-                    }
-                })
+                .callback(move |sample| dataset_records(&s, &sample))
                 .wait()
-                .map_err(|e| zerr("records subscriber", e))?,
+                .map_err(|e| BrokerError::zenoh("records subscriber", e))?,
         );
 
         let s = shared.clone();
@@ -266,7 +149,7 @@ impl Broker {
                 .declare_queryable(keys::all_dataset_queries())
                 .callback(move |q| dataset_query(&s, &q))
                 .wait()
-                .map_err(|e| zerr("dataset queryable", e))?,
+                .map_err(|e| BrokerError::zenoh("dataset queryable", e))?,
         );
 
         // Readiness for whoever waits on the broker: declared last.
@@ -274,7 +157,7 @@ impl Broker {
             .liveliness()
             .declare_token(format!("{}/broker", keys::ROOT))
             .wait()
-            .map_err(|e| zerr("liveliness token", e))?;
+            .map_err(|e| BrokerError::zenoh("liveliness token", e))?;
         Ok(Broker {
             shared,
             _queryables: queryables,
@@ -330,6 +213,41 @@ impl Broker {
     }
 }
 
+/// The output thread: what must not be sent from inside zenoh's callbacks (`Shared::out`).
+fn send_outgoing(session: &Session, queue: mpsc::Receiver<Outgoing>) {
+    for o in queue {
+        match o {
+            Outgoing::Reply(q, m) => router::demo_reply(&q, &m),
+            Outgoing::Put(key, m) => {
+                let sent = wire::encode(&m).map_err(|e| e.to_string()).and_then(|f| {
+                    session
+                        .put(&key, f)
+                        .congestion_control(CongestionControl::Block)
+                        .wait()
+                        .map_err(|e| e.to_string())
+                });
+                if let Err(e) = sent {
+                    tracing::warn!("put on {key}: {e}");
+                }
+            }
+        }
+    }
+}
+
+/// A teacher's liveliness token came or went: the registry follows the teachers from these alone.
+fn teacher_token(s: &Arc<Shared>, sample: &Sample) {
+    let Some(name) = registry::name_of_token(sample.key_expr().as_str()) else {
+        return;
+    };
+    match sample.kind() {
+        SampleKind::Put => {
+            s.registry.arrived(name);
+            ask_announcement(s, name);
+        }
+        SampleKind::Delete => s.registry.left(name),
+    }
+}
+
 /// Asks a new teacher who it is; the registry routes to it once it has answered.
 fn ask_announcement(s: &Arc<Shared>, name: &str) {
     let Ok(key) = keys::teacher_info(name) else {
@@ -360,178 +278,46 @@ fn ask_announcement(s: &Arc<Shared>, name: &str) {
     }
 }
 
-/// Every reply on the broker's demo key: within [`wire::MAX_DEMO_FRAME_BYTES`], so that it
-/// crosses a learner's low-latency link (an answer over it is an Error TooLarge).
-fn demo_reply(q: &Query, m: &Message) {
-    exchange::reply_bounded(q, m, wire::MAX_DEMO_FRAME_BYTES)
+/// The teachers the broker routes to now: what `sgim fleet` waits on before it starts agents.
+fn teachers_query(s: &Shared, q: &Query) {
+    let list = TeacherList {
+        teachers: s.registry.live(),
+    };
+    exchange::reply(q, &Message::TeacherList(list));
 }
 
-/// A learner's demonstration request, answered by a teacher, the live-transfer teacher, or an
-/// error.
-fn route(s: &Arc<Shared>, q: Query) {
-    s.counters.requests.fetch_add(1, Ordering::Relaxed);
-    let r: DemoRequest = match exchange::decode(q.payload()) {
-        Ok(Message::DemoRequest(r)) => r,
-        Ok(m) => {
-            let e = format!("expected a DemoRequest, got {}", exchange::message_name(&m));
-            s.bad_frame("a demo query", &e);
-            return demo_reply(
-                &q,
-                &exchange::refusal(exchange::request_id(&m), ErrorCode::Malformed, e),
-            );
-        }
-        Err(e) => {
-            s.bad_frame("a demo query", &e);
-            return demo_reply(&q, &exchange::refusal(0, e.code(), e.to_string()));
-        }
-    };
-    if r.teacher.as_deref() == Some(LIVE_TRANSFER_TEACHER) {
-        let answer = live::demonstrate(&s.store(), &r);
-        let m = match answer {
-            Ok(d) => {
-                s.counters.live_answered.fetch_add(1, Ordering::Relaxed);
-                Message::DemoReply(d)
+/// A learner's new records, stored (fsynced), then acknowledged: it knows what to resend.
+fn dataset_records(s: &Shared, sample: &Sample) {
+    let key = sample.key_expr().as_str();
+    let learner = keys::learner_in(key, "datasets", "records");
+    match exchange::decode(Some(sample.payload())) {
+        Ok(Message::ProcedureRecords(b)) if Some(b.learner.as_str()) == learner => {
+            let learner = b.learner.clone();
+            let mut store = s.store();
+            match store.append(b) {
+                Ok(a) => {
+                    let next_seq = store.datasets[&learner].records.len() as u64;
+                    drop(store);
+                    if let Ok(key) = keys::dataset_ack(&learner) {
+                        let ack = DatasetAck {
+                            learner,
+                            next_seq,
+                            gap: a.refused > 0,
+                        };
+                        s.send(Outgoing::Put(key, Message::DatasetAck(ack)));
+                    }
+                }
+                Err(e) => tracing::error!("dataset {learner}: {e}"),
             }
-            Err((code, msg)) => {
-                s.counters.no_teacher.fetch_add(1, Ordering::Relaxed);
-                exchange::refusal(r.request_id, code, msg)
-            }
-        };
-        return demo_reply(&q, &m);
-    }
-    let teacher = match s.registry.route(&r) {
-        Ok(t) => t,
-        Err((code, msg)) => {
-            s.counters.no_teacher.fetch_add(1, Ordering::Relaxed);
-            return demo_reply(&q, &exchange::refusal(r.request_id, code, msg));
         }
-    };
-    let Ok(key) = keys::teacher_demo(&teacher) else {
-        return;
-    };
-    let frame = q
-        .payload()
-        .map(|p| p.to_bytes().to_vec())
-        .unwrap_or_default();
-    let pending = Pending {
-        query: Mutex::new(Some(q)),
-        request_id: r.request_id,
-        teacher,
-        shared: s.clone(),
-    };
-    // The callback owns `pending`: when the get ends (a reply, or the timeout) it is dropped,
-    // and a query still unanswered then gets `Error Timeout`.
-    let querier = {
-        let mut qs = s.queriers.lock().unwrap_or_else(|p| p.into_inner());
-        match qs.get(&key) {
-            Some(q) => Some(q.clone()),
-            None => match exchange::querier(&s.session, key.clone(), s.config.forward_timeout) {
-                Ok(q) => {
-                    let q = Arc::new(q);
-                    qs.insert(key.clone(), q.clone());
-                    Some(q)
-                }
-                Err(e) => {
-                    tracing::warn!("{e}");
-                    None
-                }
-            },
-        }
-    };
-    let sent = match querier {
-        Some(q) => q
-            .get()
-            .payload(frame)
-            .callback(move |reply: Reply| pending.answer(reply))
-            .wait(),
-        None => s
-            .session
-            .get(&key)
-            .payload(frame)
-            .consolidation(zenoh::query::ConsolidationMode::None)
-            .timeout(s.config.forward_timeout)
-            .callback(move |reply: Reply| pending.answer(reply))
-            .wait(),
-    };
-    if let Err(e) = sent {
-        tracing::warn!("forwarding to {key}: {e}");
-    }
-}
-
-/// A learner's query forwarded to a teacher, waiting for its answer.
-struct Pending {
-    query: Mutex<Option<Query>>,
-    request_id: u64,
-    teacher: String,
-    shared: Arc<Shared>,
-}
-
-impl Pending {
-    fn take(&self) -> Option<Query> {
-        self.query.lock().unwrap_or_else(|p| p.into_inner()).take()
-    }
-
-    fn answer(&self, reply: Reply) {
-        let Some(q) = self.take() else { return };
-        let c = &self.shared.counters;
-        let m = match reply.result() {
-            Ok(sample) => match wire::decode(&sample.payload().to_bytes()) {
-                Ok(Message::DemoReply(d)) if d.request_id == self.request_id => {
-                    c.answered.fetch_add(1, Ordering::Relaxed);
-                    Message::DemoReply(d)
-                }
-                Ok(Message::Error(e)) => {
-                    c.teacher_errors.fetch_add(1, Ordering::Relaxed);
-                    Message::Error(e)
-                }
-                Ok(m) => {
-                    let e = format!(
-                        "teacher {} answered {} to request {}",
-                        self.teacher,
-                        exchange::message_name(&m),
-                        self.request_id
-                    );
-                    self.shared.bad_frame("a teacher's answer", &e);
-                    exchange::refusal(self.request_id, ErrorCode::Internal, e)
-                }
-                Err(e) => {
-                    self.shared.bad_frame("a teacher's answer", &e);
-                    exchange::refusal(
-                        self.request_id,
-                        ErrorCode::Internal,
-                        format!("teacher {}: {e}", self.teacher),
-                    )
-                }
-            },
-            Err(e) => exchange::refusal(
-                self.request_id,
-                ErrorCode::Internal,
-                format!(
-                    "teacher {}: {}",
-                    self.teacher,
-                    String::from_utf8_lossy(&e.payload().to_bytes())
-                ),
+        Ok(m) => s.bad_frame(
+            &format!("a frame on {key}"),
+            &format!(
+                "{} (a ProcedureRecords of the key's learner expected)",
+                exchange::message_name(&m)
             ),
-        };
-        demo_reply(&q, &m);
-    }
-}
-
-impl Drop for Pending {
-    fn drop(&mut self) {
-        if let Some(q) = self.take() {
-            self.shared
-                .counters
-                .timeouts
-                .fetch_add(1, Ordering::Relaxed);
-            let ms = self.shared.config.forward_timeout.as_millis();
-            let m = exchange::refusal(
-                self.request_id,
-                ErrorCode::Timeout,
-                format!("teacher {} did not answer within {ms} ms", self.teacher),
-            );
-            self.shared.send(Outgoing::Reply(q, m));
-        }
+        ),
+        Err(e) => s.bad_frame(&format!("a frame on {key}"), &e),
     }
 }
 

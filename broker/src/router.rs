@@ -1,0 +1,188 @@
+//! The router of demonstration requests: a learner's request on the broker's demo key goes to the
+//! live-transfer teacher, or to the teacher the registry picks as a get whose reply callback
+//! answers the learner; the get's end without a reply (the teacher's timeout) answers
+//! `Error Timeout`.
+
+use crate::live;
+use crate::state::{Outgoing, Shared};
+use common::wire::{self, keys, DemoRequest, ErrorCode, Message, LIVE_TRANSFER_TEACHER};
+use fleet::exchange;
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex};
+use zenoh::query::{Query, Reply};
+use zenoh::Wait;
+
+/// Every reply on the broker's demo key: within [`wire::MAX_DEMO_FRAME_BYTES`], so that it
+/// crosses a learner's low-latency link (an answer over it is an Error TooLarge).
+pub(crate) fn demo_reply(q: &Query, m: &Message) {
+    exchange::reply_bounded(q, m, wire::MAX_DEMO_FRAME_BYTES)
+}
+
+/// A learner's demonstration request, answered by a teacher, the live-transfer teacher, or an
+/// error.
+pub(crate) fn route(s: &Arc<Shared>, q: Query) {
+    s.counters.requests.fetch_add(1, Ordering::Relaxed);
+    let r: DemoRequest = match exchange::decode(q.payload()) {
+        Ok(Message::DemoRequest(r)) => r,
+        Ok(m) => {
+            let e = format!("expected a DemoRequest, got {}", exchange::message_name(&m));
+            s.bad_frame("a demo query", &e);
+            return demo_reply(
+                &q,
+                &exchange::refusal(exchange::request_id(&m), ErrorCode::Malformed, e),
+            );
+        }
+        Err(e) => {
+            s.bad_frame("a demo query", &e);
+            return demo_reply(&q, &exchange::refusal(0, e.code(), e.to_string()));
+        }
+    };
+    if r.teacher.as_deref() == Some(LIVE_TRANSFER_TEACHER) {
+        let answer = live::demonstrate(&s.store(), &r);
+        let m = match answer {
+            Ok(d) => {
+                s.counters.live_answered.fetch_add(1, Ordering::Relaxed);
+                Message::DemoReply(d)
+            }
+            Err((code, msg)) => {
+                s.counters.no_teacher.fetch_add(1, Ordering::Relaxed);
+                exchange::refusal(r.request_id, code, msg)
+            }
+        };
+        return demo_reply(&q, &m);
+    }
+    let teacher = match s.registry.route(&r) {
+        Ok(t) => t,
+        Err((code, msg)) => {
+            s.counters.no_teacher.fetch_add(1, Ordering::Relaxed);
+            return demo_reply(&q, &exchange::refusal(r.request_id, code, msg));
+        }
+    };
+    let Ok(key) = keys::teacher_demo(&teacher) else {
+        return;
+    };
+    let frame = q
+        .payload()
+        .map(|p| p.to_bytes().to_vec())
+        .unwrap_or_default();
+    let pending = Pending {
+        query: Mutex::new(Some(q)),
+        request_id: r.request_id,
+        teacher,
+        shared: s.clone(),
+    };
+    // The callback owns `pending`: when the get ends (a reply, or the timeout) it is dropped,
+    // and a query still unanswered then gets `Error Timeout`.
+    let querier = {
+        let mut qs = s.queriers.lock().unwrap_or_else(|p| p.into_inner());
+        match qs.get(&key) {
+            Some(q) => Some(q.clone()),
+            None => match exchange::querier(&s.session, key.clone(), s.config.forward_timeout) {
+                Ok(q) => {
+                    let q = Arc::new(q);
+                    qs.insert(key.clone(), q.clone());
+                    Some(q)
+                }
+                Err(e) => {
+                    tracing::warn!("{e}");
+                    None
+                }
+            },
+        }
+    };
+    let sent = match querier {
+        Some(q) => q
+            .get()
+            .payload(frame)
+            .callback(move |reply: Reply| pending.answer(reply))
+            .wait(),
+        None => s
+            .session
+            .get(&key)
+            .payload(frame)
+            .consolidation(zenoh::query::ConsolidationMode::None)
+            .timeout(s.config.forward_timeout)
+            .callback(move |reply: Reply| pending.answer(reply))
+            .wait(),
+    };
+    if let Err(e) = sent {
+        tracing::warn!("forwarding to {key}: {e}");
+    }
+}
+
+/// A learner's query forwarded to a teacher, waiting for its answer.
+struct Pending {
+    query: Mutex<Option<Query>>,
+    request_id: u64,
+    teacher: String,
+    shared: Arc<Shared>,
+}
+
+impl Pending {
+    fn take(&self) -> Option<Query> {
+        self.query.lock().unwrap_or_else(|p| p.into_inner()).take()
+    }
+
+    fn answer(&self, reply: Reply) {
+        let Some(q) = self.take() else { return };
+        let c = &self.shared.counters;
+        let m = match reply.result() {
+            Ok(sample) => match wire::decode(&sample.payload().to_bytes()) {
+                Ok(Message::DemoReply(d)) if d.request_id == self.request_id => {
+                    c.answered.fetch_add(1, Ordering::Relaxed);
+                    Message::DemoReply(d)
+                }
+                Ok(Message::Error(e)) => {
+                    c.teacher_errors.fetch_add(1, Ordering::Relaxed);
+                    Message::Error(e)
+                }
+                Ok(m) => {
+                    let e = format!(
+                        "teacher {} answered {} to request {}",
+                        self.teacher,
+                        exchange::message_name(&m),
+                        self.request_id
+                    );
+                    self.shared.bad_frame("a teacher's answer", &e);
+                    exchange::refusal(self.request_id, ErrorCode::Internal, e)
+                }
+                Err(e) => {
+                    self.shared.bad_frame("a teacher's answer", &e);
+                    exchange::refusal(
+                        self.request_id,
+                        ErrorCode::Internal,
+                        format!("teacher {}: {e}", self.teacher),
+                    )
+                }
+            },
+            Err(e) => exchange::refusal(
+                self.request_id,
+                ErrorCode::Internal,
+                format!(
+                    "teacher {}: {}",
+                    self.teacher,
+                    String::from_utf8_lossy(&e.payload().to_bytes())
+                ),
+            ),
+        };
+        demo_reply(&q, &m);
+    }
+}
+
+impl Drop for Pending {
+    fn drop(&mut self) {
+        if let Some(q) = self.take() {
+            self.shared
+                .counters
+                .timeouts
+                .fetch_add(1, Ordering::Relaxed);
+            let ms = self.shared.config.forward_timeout.as_millis();
+            let m = exchange::refusal(
+                self.request_id,
+                ErrorCode::Timeout,
+                format!("teacher {} did not answer within {ms} ms", self.teacher),
+            );
+            self.shared.send(Outgoing::Reply(q, m));
+        }
+    }
+}
