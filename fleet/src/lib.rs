@@ -7,7 +7,8 @@
 //! - [`dataset`]: a learner's procedure records streamed to the broker, and fetched back (SGIM-TL).
 //! - [`agent`]: a learner agent (`sgim agent`), with the same outputs as `sgim run`.
 //! - [`security`]: user/password authentication and the members' access control.
-//! - [`launch`]: fleet files (configs/fleet/) and `sgim fleet`, which starts every process.
+//! - [`fleet_file`]: fleet files (configs/fleet/), read and checked.
+//! - [`launch`]: `sgim fleet`, which starts every process of a fleet file.
 //!
 //! The broker itself is the `broker` crate.
 
@@ -15,6 +16,7 @@ pub mod agent;
 pub mod dataset;
 pub mod error;
 pub mod exchange;
+pub mod fleet_file;
 pub mod launch;
 pub mod remote_teacher;
 pub mod security;

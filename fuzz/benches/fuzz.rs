@@ -17,6 +17,7 @@ use common::robot::RobotModel;
 use common::teacher::{Procedure, TeacherKind};
 use common::wire::{self, *};
 use common::{Setup, Space};
+use fleet::fleet_file::FleetFile;
 use fuzz::{Figures, Target};
 use rand::{Rng, SeedableRng};
 use std::collections::BTreeMap;
@@ -311,7 +312,7 @@ fn targets(scratch: &Path) -> Vec<Target> {
         MAX_CONFIG_BYTES,
         true,
         cfg.join("fleet/fuzz.toml"),
-        |p| fleet::launch::FleetFile::load(p).map(|_| ()).map_err(err),
+        |p| FleetFile::load(p).map(|_| ()).map_err(err),
     ));
     t.push(file_target(
         "zenoh json5",

@@ -1,6 +1,7 @@
 use super::net;
 use anyhow::{Context, Result};
-use fleet::launch::{FleetFile, Overrides};
+use fleet::fleet_file::FleetFile;
+use fleet::launch::Overrides;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
