@@ -104,7 +104,7 @@ fn an_answer_too_large_for_a_low_latency_link_is_an_error_and_the_link_stays_up(
             &keys::broker_demo(),
             m,
             Duration::from_secs(2),
-            fleet::agent::DEMO_SPIN,
+            fleet::remote_teacher::DEMO_SPIN,
         )
         .unwrap_or_else(|e| panic!("{e}\nbroker:\n{}", broker.log_text()))
     };

@@ -33,8 +33,9 @@ use agents::testbench::Testbench;
 use broker::{Broker, BrokerConfig};
 use common::wire::{keys, DemoRequest, Message};
 use common::{Setup, Space};
-use fleet::agent::{AgentSpec, Timeouts};
+use fleet::agent::AgentSpec;
 use fleet::dataset::{self, DatasetPublisher};
+use fleet::remote_teacher::Timeouts;
 use fleet::teacher_server::TeacherServer;
 use fleet::Endpoints;
 use rand::Rng;
@@ -477,14 +478,14 @@ fn main() {
                         key,
                         &m,
                         Duration::from_millis(200),
-                        fleet::agent::DEMO_SPIN,
+                        fleet::remote_teacher::DEMO_SPIN,
                     )
                     .unwrap()
                 };
                 let r = match way {
                     Way::Broker => ask(&keys::broker_demo()),
                     Way::Teacher => ask(&keys::teacher_demo(&fleet_name).unwrap()),
-                    Way::PlainTcp => tcp.ask(&m, fleet::agent::DEMO_SPIN).unwrap(),
+                    Way::PlainTcp => tcp.ask(&m, fleet::remote_teacher::DEMO_SPIN).unwrap(),
                 };
                 let us = t.elapsed().as_secs_f64() * 1e6;
                 assert!(matches!(r, Message::DemoReply(_)), "{r:?}");

@@ -9,7 +9,7 @@
 
 use crate::dataset::{self, DatasetPublisher};
 use crate::error::FleetError;
-use crate::remote_teacher::{RemoteTeacher, RequestStats};
+use crate::remote_teacher::{RemoteTeacher, RequestStats, Timeouts};
 use crate::teacher_server::fleet_name;
 use agents::algorithm::AlgorithmConfig;
 use agents::learner::Learner;
@@ -23,7 +23,7 @@ use serde_json::{json, Value};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 use thiserror::Error;
 use zenoh::Session;
 
@@ -86,32 +86,6 @@ pub fn parse_teacher(text: &str) -> Result<TeacherInfo, String> {
         kind,
         domains,
     })
-}
-
-/// How long an agent waits for each kind of answer (docs/protocol.md, "Timeouts").
-#[derive(Debug, Clone, Copy)]
-pub struct Timeouts {
-    pub demo: Duration,
-    /// How long the learner polls for a demonstration before it sleeps on it (its core stays
-    /// its own: see `exchange::first_reply`); zero: it sleeps at once.
-    pub demo_spin: Duration,
-    pub dataset: Duration,
-    pub repertoire: Duration,
-}
-
-/// The default of [`Timeouts::demo_spin`]: longer than nearly every answer on a loopback or
-/// LAN fleet (a median of 0.3 to 0.6 ms, a p99 of 1 to 2 ms), short against the 200 ms timeout.
-pub const DEMO_SPIN: Duration = Duration::from_millis(5);
-
-impl Default for Timeouts {
-    fn default() -> Self {
-        Timeouts {
-            demo: Duration::from_millis(200),
-            demo_spin: DEMO_SPIN,
-            dataset: Duration::from_secs(2),
-            repertoire: Duration::from_secs(2),
-        }
-    }
 }
 
 #[derive(Debug, Error)]

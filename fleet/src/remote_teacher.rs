@@ -4,24 +4,50 @@
 //! does not fit this robot) is a [`TeacherError::Unavailable`], after which the learner explores
 //! alone and credits the teacher no interest.
 
-use crate::agent::Timeouts;
 use crate::exchange;
 use common::teacher::{check_request, Demo, Teacher, TeacherError, TeacherInfo};
 use common::wire::{keys, DemoRequest, Message};
 use common::{Space, World};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 use zenoh::Session;
+
+/// How long an agent waits for each kind of answer (docs/protocol.md, "Timeouts").
+#[derive(Debug, Clone, Copy)]
+pub struct Timeouts {
+    pub demo: Duration,
+    /// How long the learner polls for a demonstration before it sleeps on it (its core stays
+    /// its own: see `exchange::first_reply`); zero: it sleeps at once.
+    pub demo_spin: Duration,
+    pub dataset: Duration,
+    pub repertoire: Duration,
+}
+
+/// The default of [`Timeouts::demo_spin`]: longer than nearly every answer on a loopback or
+/// LAN fleet (a median of 0.3 to 0.6 ms, a p99 of 1 to 2 ms), short against the 200 ms timeout.
+pub const DEMO_SPIN: Duration = Duration::from_millis(5);
+
+impl Default for Timeouts {
+    fn default() -> Self {
+        Timeouts {
+            demo: Duration::from_millis(200),
+            demo_spin: DEMO_SPIN,
+            dataset: Duration::from_secs(2),
+            repertoire: Duration::from_secs(2),
+        }
+    }
+}
 
 /// What a learner's remote requests did, over all its remote teachers.
 #[derive(Debug, Default)]
 pub struct RequestStats {
-    inner: Mutex<StatsInner>,
+    counts: Mutex<RequestCounts>,
 }
 
+/// The counts of [`RequestStats`] at one moment: summary.json's `fleet.requests`.
 #[derive(Debug, Default, Clone, serde::Serialize)]
-pub struct StatsInner {
+pub struct RequestCounts {
     pub requests: u64,
     pub answered: u64,
     pub failed: u64,
@@ -32,7 +58,7 @@ pub struct StatsInner {
 
 impl RequestStats {
     fn note(&self, ok: bool, us: u64) {
-        let mut s = self.inner.lock().unwrap_or_else(|p| p.into_inner());
+        let mut s = self.counts.lock().unwrap_or_else(|p| p.into_inner());
         s.requests += 1;
         if ok {
             s.answered += 1;
@@ -43,8 +69,11 @@ impl RequestStats {
         s.total_us += us;
     }
 
-    pub fn snapshot(&self) -> StatsInner {
-        self.inner.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    pub fn snapshot(&self) -> RequestCounts {
+        self.counts
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone()
     }
 }
 

@@ -1,7 +1,8 @@
 use super::net::{self, NetArgs};
 use agents::record::RecordConfig;
 use anyhow::Result;
-use fleet::agent::{AgentSpec, Timeouts};
+use fleet::agent::AgentSpec;
+use fleet::remote_teacher::Timeouts;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -50,7 +51,7 @@ pub struct Args {
     demo_timeout_ms: u64,
     /// How long the learner polls for a demonstration (us) before it sleeps on it: its core
     /// stays its own (docs/fleet.md, "Latency"); 0: it sleeps at once.
-    #[arg(long, default_value_t = fleet::agent::DEMO_SPIN.as_micros() as u64)]
+    #[arg(long, default_value_t = fleet::remote_teacher::DEMO_SPIN.as_micros() as u64)]
     demo_spin_us: u64,
     /// How long each dataset batch waits (ms).
     #[arg(long, default_value_t = 2000)]
