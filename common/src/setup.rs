@@ -169,11 +169,12 @@ pub struct CapsuleFile {
     pub to: Option<String>,
     pub radius: f64,
     /// Test against the robot's body too (false for the links mounted on it).
-    #[serde(default = "yes")]
+    #[serde(default = "against_body_by_default")]
     pub body: bool,
 }
 
-fn yes() -> bool {
+/// Shapes are tested against the robot's body unless a setup says `body = false`.
+fn against_body_by_default() -> bool {
     true
 }
 
@@ -184,7 +185,7 @@ pub struct BoxFile {
     /// Centre in the link's frame.
     pub center: [f64; 3],
     pub half_extents: [f64; 3],
-    #[serde(default = "yes")]
+    #[serde(default = "against_body_by_default")]
     pub body: bool,
 }
 

@@ -64,17 +64,17 @@ pub fn start(cfg: &SimConfig) -> Result<SimHandle, PhysicalError> {
     let mut threads = Vec::new();
     let mut addresses = Vec::new();
     for (i, ch) in cfg.channels.iter().enumerate() {
-        let socket = UdpSocket::bind(ch.listen).map_err(PhysicalError::io(format!(
+        let socket = UdpSocket::bind(ch.listen).map_err(PhysicalError::io_error(format!(
             "binding {} ({} arm)",
             ch.listen, ch.arm
         )))?;
         socket
             .set_nonblocking(true)
-            .map_err(PhysicalError::io("a non-blocking UDP socket"))?;
+            .map_err(PhysicalError::io_error("a non-blocking UDP socket"))?;
         addresses.push(
             socket
                 .local_addr()
-                .map_err(PhysicalError::io("the controller's address"))?,
+                .map_err(PhysicalError::io_error("the controller's address"))?,
         );
         let arm = Arm::new(cfg, ch, i as u64);
         let stop = stop.clone();
@@ -82,7 +82,7 @@ pub fn start(cfg: &SimConfig) -> Result<SimHandle, PhysicalError> {
             std::thread::Builder::new()
                 .name(format!("egm-sim-{}", ch.arm))
                 .spawn(move || arm.run(socket, &stop))
-                .map_err(PhysicalError::io("starting an arm's thread"))?,
+                .map_err(PhysicalError::io_error("starting an arm's thread"))?,
         );
     }
     Ok(SimHandle {

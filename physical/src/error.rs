@@ -23,7 +23,8 @@ pub enum PhysicalError {
 }
 
 impl PhysicalError {
-    pub fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> PhysicalError {
+    /// The `map_err` of an I/O failure while doing `what`.
+    pub fn io_error(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> PhysicalError {
         let what = what.into();
         move |source| PhysicalError::Io { what, source }
     }

@@ -48,7 +48,8 @@ pub const GROUND_TRUTH: [(&str, &str, &str); 5] = [
     ("omega5", "omega4", "omega0"),
 ];
 
-fn de<E: std::fmt::Debug>(e: E) -> String {
+/// A drawing error (plotters') as the message of a [`ReportError::Draw`], in its Debug form.
+fn debug_message<E: std::fmt::Debug>(e: E) -> String {
     format!("{e:?}")
 }
 
@@ -62,9 +63,9 @@ macro_rules! save_both {
         {
             let root = BitMapBackend::new(&png, $size).into_drawing_area();
             root.fill(&WHITE)
-                .map_err(de)
+                .map_err(debug_message)
                 .and_then(|()| ($draw)(&root))
-                .and_then(|()| root.present().map_err(de))
+                .and_then(|()| root.present().map_err(debug_message))
                 .map_err(|message| ReportError::Draw {
                     file: png.clone(),
                     message,
@@ -73,9 +74,9 @@ macro_rules! save_both {
         {
             let root = SVGBackend::new(&svg, $size).into_drawing_area();
             root.fill(&WHITE)
-                .map_err(de)
+                .map_err(debug_message)
                 .and_then(|()| ($draw)(&root))
-                .and_then(|()| root.present().map_err(de))
+                .and_then(|()| root.present().map_err(debug_message))
                 .map_err(|message| ReportError::Draw {
                     file: svg.clone(),
                     message,
@@ -112,18 +113,18 @@ fn with_legend<DB: DrawingBackend>(
         if bars {
             strip
                 .draw(&Rectangle::new([(8, y - 6), (22, y + 6)], col.filled()))
-                .map_err(de)?;
+                .map_err(debug_message)?;
         } else {
             strip
                 .draw(&PathElement::new(
                     vec![(4, y), (26, y)],
                     col.stroke_width(3),
                 ))
-                .map_err(de)?;
+                .map_err(debug_message)?;
         }
         strip
             .draw(&Text::new(name.clone(), (34, y - 7), (FONT, 14)))
-            .map_err(de)?;
+            .map_err(debug_message)?;
     }
     Ok(main)
 }
@@ -209,7 +210,7 @@ fn draw_curves<DB: DrawingBackend>(
         .x_label_area_size(36)
         .y_label_area_size(56)
         .build_cartesian_2d(0.0..x_max, (lo..hi).log_scale())
-        .map_err(de)?;
+        .map_err(debug_message)?;
     chart
         .configure_mesh()
         .light_line_style(WHITE)
@@ -220,7 +221,7 @@ fn draw_curves<DB: DrawingBackend>(
         .label_style((FONT, font))
         .axis_desc_style((FONT, font))
         .draw()
-        .map_err(de)?;
+        .map_err(debug_message)?;
     for c in curves {
         let col = c.color;
         let mut band: Vec<(f64, f64)> = c
@@ -236,7 +237,7 @@ fn draw_curves<DB: DrawingBackend>(
         );
         chart
             .draw_series(std::iter::once(Polygon::new(band, col.mix(0.10).filled())))
-            .map_err(de)?;
+            .map_err(debug_message)?;
     }
     // Lines over every band.
     for c in curves {
@@ -245,7 +246,7 @@ fn draw_curves<DB: DrawingBackend>(
                 c.points.iter().map(|p| (p.0, p.1.clamp(lo, hi))),
                 c.color.stroke_width(2),
             ))
-            .map_err(de)?;
+            .map_err(debug_message)?;
     }
     Ok(())
 }
@@ -392,7 +393,7 @@ fn draw_fractions<DB: DrawingBackend>(
         .x_label_area_size(34)
         .y_label_area_size(46)
         .build_cartesian_2d(0.0..x_max, 0.0..100.0)
-        .map_err(de)?;
+        .map_err(debug_message)?;
     chart
         .configure_mesh()
         .light_line_style(WHITE)
@@ -403,7 +404,7 @@ fn draw_fractions<DB: DrawingBackend>(
         .label_style((FONT, 12))
         .axis_desc_style((FONT, 12))
         .draw()
-        .map_err(de)?;
+        .map_err(debug_message)?;
     for ((_, col), f) in categories.iter().zip(fracs) {
         chart
             .draw_series(LineSeries::new(
@@ -412,7 +413,7 @@ fn draw_fractions<DB: DrawingBackend>(
                     .map(|(b, v)| ((b as f64 + 0.5) * width, v * 100.0)),
                 col.stroke_width(2),
             ))
-            .map_err(de)?;
+            .map_err(debug_message)?;
     }
     Ok(())
 }
@@ -549,7 +550,7 @@ fn draw_bars<DB: DrawingBackend>(
         .x_label_area_size(34)
         .y_label_area_size(52)
         .build_cartesian_2d(-0.5..(n as f64 - 0.5), 0.0..y_max)
-        .map_err(de)?;
+        .map_err(debug_message)?;
     let label = |x: &f64| {
         let i = x.round();
         if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < groups.len() {
@@ -570,7 +571,7 @@ fn draw_bars<DB: DrawingBackend>(
         .label_style((FONT, 12))
         .axis_desc_style((FONT, 12))
         .draw()
-        .map_err(de)?;
+        .map_err(debug_message)?;
     let k = series.len().max(1) as f64;
     let w = 0.8 / k;
     for (j, (_, col, values)) in series.iter().enumerate() {
@@ -580,7 +581,7 @@ fn draw_bars<DB: DrawingBackend>(
                 let x0 = i as f64 - 0.4 + j as f64 * w;
                 Rectangle::new([(x0, 0.0), (x0 + w * 0.95, *v)], col.filled())
             }))
-            .map_err(de)?;
+            .map_err(debug_message)?;
     }
     Ok(())
 }
@@ -723,7 +724,7 @@ fn draw_heatmap<DB: DrawingBackend>(
         .x_label_area_size(40)
         .y_label_area_size(60)
         .build_cartesian_2d(-0.5..(n - 0.5), -0.5..(n - 0.5))
-        .map_err(de)?;
+        .map_err(debug_message)?;
     let label = |x: &f64| {
         let i = x.round();
         if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < spaces.len() {
@@ -745,7 +746,7 @@ fn draw_heatmap<DB: DrawingBackend>(
         .label_style((FONT, 11))
         .axis_desc_style((FONT, 11))
         .draw()
-        .map_err(de)?;
+        .map_err(debug_message)?;
     for (i, a) in spaces.iter().enumerate() {
         for (j, b) in spaces.iter().enumerate() {
             let v = shares.get(&(a.clone(), b.clone())).copied().unwrap_or(0.0);
@@ -755,7 +756,7 @@ fn draw_heatmap<DB: DrawingBackend>(
                     [(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)],
                     heat(v).filled(),
                 )))
-                .map_err(de)?;
+                .map_err(debug_message)?;
             if v >= 0.01 {
                 let text_color = if v > 0.35 { WHITE } else { BLACK };
                 chart
@@ -764,7 +765,7 @@ fn draw_heatmap<DB: DrawingBackend>(
                         (x - 0.3, y + 0.15),
                         (FONT, 12).into_font().color(&text_color),
                     )))
-                    .map_err(de)?;
+                    .map_err(debug_message)?;
             }
         }
     }
@@ -779,7 +780,7 @@ fn draw_heatmap<DB: DrawingBackend>(
                     [(x - 0.47, y - 0.47), (x + 0.47, y + 0.47)],
                     RGBColor(220, 20, 20).stroke_width(3),
                 )))
-                .map_err(de)?;
+                .map_err(debug_message)?;
         }
     }
     Ok(())
