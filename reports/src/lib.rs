@@ -8,49 +8,24 @@
 //!
 //! - [`data`]: the CSV files, read back with their headers checked;
 //! - [`stats`]: mean and standard deviation over runs, the Mann-Whitney U test;
+//! - [`error`]: [`ReportError`], what can go wrong;
 //! - [`figures`]: evaluation over iterations (all goals and per space, coverage and execution),
 //!   strategy and task choices over time, histograms of (space, strategy) choices, the discovered
 //!   hierarchy with the ground truth marked, action sizes per space;
 //! - this module: the tables of final errors and tests, and the page.
 
 pub mod data;
+pub mod error;
 pub mod figures;
 pub mod stats;
+
+pub use error::ReportError;
 
 use data::{Data, ErrorRow};
 use figures::Figure;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use thiserror::Error;
-
-#[derive(Debug, Error)]
-pub enum ReportError {
-    #[error("{file}: cannot read: {source}")]
-    Read {
-        file: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{file}, line {line}: {message}")]
-    Csv {
-        file: PathBuf,
-        line: usize,
-        message: String,
-    },
-    #[error("{dir}: holds no evaluation.csv: not the folder of a run or an experiment")]
-    NotAResult { dir: PathBuf },
-    #[error("{file}: cannot draw: {message}")]
-    Draw { file: PathBuf, message: String },
-    #[error("{file}: cannot write: {source}")]
-    Write {
-        file: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("the embedded font cannot be loaded")]
-    Font,
-}
 
 /// An algorithm's final errors in one space, over its runs.
 #[derive(Debug, Clone, PartialEq)]
