@@ -9,7 +9,8 @@
 //! - [`agent`]: a learner agent (`sgim agent`), with the same outputs as `sgim run` (the
 //!   `agent` feature, on by default: the broker and the physical robot's processes go without it).
 //! - [`security`]: user/password authentication and the members' access control.
-//! - [`launch`]: fleet files (configs/fleet/) and `sgim fleet`, which starts every process.
+//! - [`fleet_file`]: fleet files (configs/fleet/), read and checked.
+//! - [`launch`]: `sgim fleet`, which starts every process of a fleet file.
 //!
 //! The broker itself is the `broker` crate.
 
@@ -19,6 +20,7 @@ pub mod agent;
 pub mod dataset;
 pub mod error;
 pub mod exchange;
+pub mod fleet_file;
 pub mod launch;
 pub mod remote_teacher;
 pub mod security;
