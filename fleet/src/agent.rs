@@ -58,36 +58,6 @@ pub struct AgentSpec {
     pub out: PathBuf,
 }
 
-/// An extra teacher from its command-line form `NAME:KIND:SPACE,SPACE...`
-/// (e.g. `MyTeacher:procedure:omega3,omega4`).
-pub fn parse_teacher(text: &str) -> Result<TeacherInfo, String> {
-    let parts: Vec<&str> = text.split(':').collect();
-    let [name, kind, spaces] = parts[..] else {
-        return Err(format!("`{text}`: expected NAME:KIND:SPACE,SPACE..."));
-    };
-    let kind = match kind {
-        "action" => TeacherKind::Action,
-        "procedure" => TeacherKind::Procedure,
-        k => {
-            return Err(format!(
-                "`{text}`: kind `{k}` is neither action nor procedure"
-            ))
-        }
-    };
-    let domains = spaces
-        .split(',')
-        .map(|s| {
-            common::Space::parse(s.trim())
-                .ok_or_else(|| format!("`{text}`: `{s}` is not an outcome space (omega0..omega5)"))
-        })
-        .collect::<Result<Vec<_>, _>>()?;
-    Ok(TeacherInfo {
-        name: name.to_string(),
-        kind,
-        domains,
-    })
-}
-
 #[derive(Debug, Error)]
 pub enum AgentError {
     #[error(transparent)]

@@ -208,7 +208,7 @@ impl FleetFile {
                 }
             }
             for (k, t) in a.extra_teachers.iter().enumerate() {
-                crate::agent::parse_teacher(t)
+                parse_teacher(t)
                     .map_err(|e| bad(format!("agents[{i}].extra_teachers[{k}]: {e}")))?;
             }
             if a.iterations == 0 {
@@ -236,4 +236,34 @@ impl FleetFile {
         }
         Ok(f)
     }
+}
+
+/// An extra teacher from its command-line form `NAME:KIND:SPACE,SPACE...`
+/// (e.g. `MyTeacher:procedure:omega3,omega4`).
+pub fn parse_teacher(text: &str) -> Result<common::teacher::TeacherInfo, String> {
+    let parts: Vec<&str> = text.split(':').collect();
+    let [name, kind, spaces] = parts[..] else {
+        return Err(format!("`{text}`: expected NAME:KIND:SPACE,SPACE..."));
+    };
+    let kind = match kind {
+        "action" => common::teacher::TeacherKind::Action,
+        "procedure" => common::teacher::TeacherKind::Procedure,
+        k => {
+            return Err(format!(
+                "`{text}`: kind `{k}` is neither action nor procedure"
+            ))
+        }
+    };
+    let domains = spaces
+        .split(',')
+        .map(|s| {
+            common::Space::parse(s.trim())
+                .ok_or_else(|| format!("`{text}`: `{s}` is not an outcome space (omega0..omega5)"))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(common::teacher::TeacherInfo {
+        name: name.to_string(),
+        kind,
+        domains,
+    })
 }

@@ -37,7 +37,7 @@ pub struct Args {
     live_transfer_cost: Option<f64>,
     /// A teacher of the fleet beyond the setup's, as NAME:KIND:SPACE,SPACE (e.g.
     /// MyTeacher:procedure:omega3); repeatable. Asked under NAME.
-    #[arg(long, value_parser = fleet::agent::parse_teacher)]
+    #[arg(long, value_parser = fleet::fleet_file::parse_teacher)]
     extra_teacher: Vec<common::teacher::TeacherInfo>,
     /// Publishes new procedure records every N iterations.
     #[arg(long, default_value_t = 100)]
