@@ -140,6 +140,7 @@ fn dist(a: &[f64], b: &[f64]) -> f64 {
 
 #[test]
 fn a_primitive_through_egm_sim_ends_where_the_world_predicts_with_the_same_touch() {
+    let _real_time = support::one_at_a_time();
     let r = rig(
         "egm-primitive",
         "speed = 10.0\nlatency_ms = 8.0\nlag_ms = 20.0",
@@ -200,6 +201,7 @@ fn fleet_files(dir: &Scratch) -> (String, String) {
 
 #[test]
 fn the_physical_fleet_learns_end_to_end_through_egm() {
+    let _real_time = support::one_at_a_time();
     let dir = Scratch::new("physical-fleet");
     let (egm, sim) = fleet_files(&dir);
     let root = support::root();
@@ -264,6 +266,7 @@ fn the_physical_fleet_learns_end_to_end_through_egm() {
 
 #[test]
 fn a_controller_that_stops_answering_trips_the_watchdog() {
+    let _real_time = support::one_at_a_time();
     // The controller answers for 1 s of its time (0.1 s of wall time), then sends nothing.
     let r = rig(
         "egm-watchdog",
@@ -292,6 +295,7 @@ fn a_controller_that_stops_answering_trips_the_watchdog() {
 
 #[test]
 fn lost_and_reordered_feedback_do_not_crash_the_driver() {
+    let _real_time = support::one_at_a_time();
     let r = rig(
         "egm-lossy",
         "speed = 10.0\nlatency_ms = 8.0\nlag_ms = 20.0\ndrop_probability = 0.1\nreorder_probability = 0.1",
@@ -318,6 +322,7 @@ fn lost_and_reordered_feedback_do_not_crash_the_driver() {
 
 #[test]
 fn a_reference_beyond_the_velocity_limits_is_refused_before_it_is_sent() {
+    let _real_time = support::one_at_a_time();
     let r = rig(
         "egm-refused",
         "speed = 10.0\nlatency_ms = 8.0\nlag_ms = 20.0",

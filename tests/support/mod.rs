@@ -8,6 +8,15 @@ pub mod proxy;
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
+/// Held by a test whose processes must keep real time (a controller at 250 Hz and a driver
+/// that refuses to drift from it): the tests of one binary otherwise run side by side and, on a
+/// two-core machine in the debug profile, starve each other's sockets past the safety limits.
+pub fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static REAL_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    // A test that failed while holding it leaves nothing behind that the next one needs.
+    REAL_TIME.lock().unwrap_or_else(|p| p.into_inner())
+}
+
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
