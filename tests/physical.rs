@@ -28,6 +28,12 @@ fn udp_port() -> u16 {
         .port()
 }
 
+/// How far the arm may lag its reference here. The debug build (`cargo test`) on a shared
+/// two-core machine answers the 250 Hz controller late at times, and the arm then lags its
+/// reference by 0.350 to 0.359 rad (measured in these tests' logs), just past the shipped
+/// 0.35 rad: refusals that test nothing here.
+const DIVERGENCE_RAD: f64 = 0.7;
+
 /// The driver's EGM file, with `safety` lines replacing the defaults' where given.
 fn egm_file(dir: &Scratch, driver_port: u16, velocity_fraction: f64, watchdog_ms: f64) -> String {
     let text = std::fs::read_to_string(support::root().join("configs/egm/physical.toml"))
@@ -41,6 +47,10 @@ fn egm_file(dir: &Scratch, driver_port: u16, velocity_fraction: f64, watchdog_ms
         .replace(
             "watchdog_ms = 100.0",
             &format!("watchdog_ms = {watchdog_ms}"),
+        )
+        .replace(
+            "divergence_rad = 0.35",
+            &format!("divergence_rad = {DIVERGENCE_RAD}"),
         );
     dir.write("egm.toml", &text)
 }
