@@ -163,8 +163,15 @@ impl OutcomeIndex {
             let d: f64 = (0..self.dims).map(|j| (p[j] - q[j]) * (p[j] - q[j])).sum();
             cand.push((d, self.covered + i));
         }
-        cand.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        cand.truncate(k);
+        // The k least by (distance, insertion order): a total order (indexes are unique), so
+        // selecting them first and sorting only those gives a full sort's first k exactly, without
+        // sorting the whole scanned buffer at every query.
+        let order = |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+        if cand.len() > k {
+            cand.select_nth_unstable_by(k - 1, order);
+            cand.truncate(k);
+        }
+        cand.sort_by(order);
         cand.into_iter()
             .map(|(d, idx)| Neighbour {
                 dist2: d,
@@ -253,6 +260,14 @@ impl OutcomeIndex {
     /// Dimensions of its points.
     pub fn dims(&self) -> usize {
         self.dims
+    }
+
+    /// Every point (its `dims` coordinates) and its item, in insertion order.
+    pub fn entries(&self) -> impl Iterator<Item = (&[f64], u32)> + '_ {
+        self.points
+            .iter()
+            .map(|p| &p[..self.dims])
+            .zip(self.items.iter().copied())
     }
 
     /// The largest item id stored, if any (a restored memory checks its ids with it).
