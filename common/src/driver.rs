@@ -220,9 +220,7 @@ impl RobotDriver for SimulatedDriver {
         };
         if !self.params.latency.is_zero() {
             // The arm stops at the first cancelled primitive: later ones take no time.
-            let run = episode.completed().len()
-                + usize::from(episode.completed().len() < episode.steps.len());
-            for _ in 0..run {
+            for _ in 0..episode.primitives_run() {
                 std::thread::sleep(self.params.latency);
             }
         }

@@ -32,6 +32,22 @@ pub struct TableConfig {
     /// Whether a touch after the burst maintains the sound (Omega5, physical setup).
     #[serde(default)]
     pub maintained_sound: bool,
+    /// What a collision or a blocked touch cancels.
+    #[serde(default)]
+    pub cancel_rule: CancelRule,
+}
+
+/// What a cancelled primitive (a collision, a blocked touch) takes away from its action.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CancelRule {
+    /// The paper's (section 4.1): the motor action "is cancelled and reaches no outcomes", the
+    /// steps before the cancelled primitive included.
+    #[default]
+    WholeAction,
+    /// The cancelled primitive and the ones after it reach nothing; the steps before keep their
+    /// outcomes (this project's rule before issue 15, kept for comparison).
+    LaterPrimitives,
 }
 
 impl TableConfig {
@@ -240,6 +256,7 @@ mod tests {
             object_radius: 0.04,
             objects: vec![[0.25, -0.10], [0.45, 0.10]],
             maintained_sound: true,
+            cancel_rule: CancelRule::WholeAction,
         }
     }
 

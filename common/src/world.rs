@@ -6,7 +6,7 @@ use crate::action::Action;
 use crate::embodiment::{Embodiment, PrimitiveEnd, Trajectory};
 use crate::error::WorldError;
 use crate::outcome::{Bounds, Outcomes, Space};
-use crate::table::{Blocked, TableConfig, TableState, TouchEffect};
+use crate::table::{Blocked, CancelRule, TableConfig, TableState, TouchEffect};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -21,6 +21,9 @@ pub enum Cancel {
     Blocked(Blocked),
     /// An earlier primitive of the action was cancelled.
     Earlier,
+    /// A later primitive of the action was cancelled, which cancels the whole action
+    /// ([`CancelRule::WholeAction`]).
+    Later,
 }
 
 /// The state after one primitive of an action.
@@ -60,6 +63,15 @@ impl Episode {
             .unwrap_or_default()
     }
 
+    /// How many primitives the arm ran: up to and including the one cancelled by a collision or
+    /// a block (the steps a whole-action cancel marks before it ran too).
+    pub fn primitives_run(&self) -> usize {
+        self.steps
+            .iter()
+            .position(|s| matches!(s.cancelled, Some(Cancel::Collision | Cancel::Blocked(_))))
+            .map_or(self.steps.len(), |n| n + 1)
+    }
+
     pub fn collided(&self) -> bool {
         self.steps
             .iter()
@@ -82,6 +94,12 @@ impl World {
             table,
             spaces,
         }
+    }
+
+    /// This world under another [`CancelRule`] (to compare the rules on the same setup).
+    pub fn with_cancel_rule(mut self, rule: CancelRule) -> World {
+        self.table.cancel_rule = rule;
+        self
     }
 
     pub fn embodiment(&self) -> &dyn Embodiment {
@@ -159,7 +177,21 @@ impl World {
             cancelled = step.cancelled.is_some();
             steps.push(step);
         }
-        Ok(Episode { steps })
+        Ok(self.episode(steps))
+    }
+
+    /// The episode of an action's steps, under the table's [`CancelRule`]: with the paper's, a
+    /// cancelled primitive also takes their outcomes from the steps before it. Every maker of
+    /// episodes (the simulator, a physical robot's driver) ends here.
+    pub fn episode(&self, mut steps: Vec<Step>) -> Episode {
+        let first = steps.iter().position(|s| s.cancelled.is_some());
+        if let (CancelRule::WholeAction, Some(n)) = (self.table.cancel_rule, first) {
+            for s in &mut steps[..n] {
+                s.cancelled = Some(Cancel::Later);
+                s.outcomes = Outcomes::default();
+            }
+        }
+        Episode { steps }
     }
 
     /// The table's rules applied to how one primitive ended: the step it makes, `table` updated

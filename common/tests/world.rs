@@ -3,6 +3,7 @@
 
 use common::embodiment::{Embodiment, PrimitiveEnd};
 use common::robot::RobotModel;
+use common::table::CancelRule;
 use common::world::Cancel;
 use common::{Action, Setup, Space};
 use proptest::prelude::*;
@@ -97,7 +98,7 @@ fn find_primitive(
 }
 
 #[test]
-fn a_collision_cancels_the_rest_and_keeps_the_earlier_steps() {
+fn a_collision_cancels_the_whole_action_or_under_the_old_rule_the_rest() {
     let s = setup("simulation");
     let world = s.world();
     let arm = world.embodiment();
@@ -107,8 +108,23 @@ fn a_collision_cancels_the_rest_and_keeps_the_earlier_steps() {
     let (p2, _) = find_primitive(arm, &after1, 2, |e| *e == PrimitiveEnd::Collision);
     let (p3, _) = find_primitive(arm, &arm.start_state(), 3, |e| *e == PrimitiveEnd::Air);
     let action = Action::from_primitives(arm.primitive_dim(), &[p1, p2, p3]).unwrap();
+
+    // The paper's rule, the default: the action reaches nothing, the touch before included.
+    assert_eq!(world.table().cancel_rule, CancelRule::WholeAction);
     let ep = world.execute(&action, &mut common::seeded_rng(0)).unwrap();
     assert_eq!(ep.steps.len(), 3);
+    assert_eq!(ep.steps[0].cancelled, Some(Cancel::Later));
+    assert!(ep.steps[0].touch.is_some(), "the touch happened");
+    assert!(ep.steps.iter().all(|s| s.outcomes.is_empty()));
+    assert_eq!(ep.steps[1].cancelled, Some(Cancel::Collision));
+    assert_eq!(ep.steps[2].cancelled, Some(Cancel::Earlier));
+    assert!(ep.completed().is_empty());
+    assert!(ep.final_outcomes().is_empty());
+    assert_eq!(ep.primitives_run(), 2, "the arm ran up to the collision");
+
+    // The rule of setups with cancel_rule = "later_primitives": the steps before keep theirs.
+    let old = world.clone().with_cancel_rule(CancelRule::LaterPrimitives);
+    let ep = old.execute(&action, &mut common::seeded_rng(0)).unwrap();
     assert!(ep.steps[0].cancelled.is_none());
     assert!(
         ep.steps[0].outcomes.get(Space::Omega0).is_some(),
@@ -119,6 +135,7 @@ fn a_collision_cancels_the_rest_and_keeps_the_earlier_steps() {
     assert_eq!(ep.steps[2].cancelled, Some(Cancel::Earlier));
     assert_eq!(ep.completed().len(), 1);
     assert_eq!(ep.final_outcomes(), ep.steps[0].outcomes);
+    assert_eq!(ep.primitives_run(), 2);
 }
 
 #[test]

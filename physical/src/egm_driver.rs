@@ -692,7 +692,7 @@ impl EgmDriver {
             objects = step.objects.clone();
             steps.push(step);
         }
-        Ok(Episode { steps })
+        Ok(self.world.episode(steps))
     }
 }
 

@@ -128,6 +128,7 @@ pub fn cancel_label(c: &Cancel) -> &'static str {
         Cancel::Blocked(Blocked::OtherObject) => "blocked:other_object",
         Cancel::Blocked(Blocked::Overlap) => "blocked:overlap",
         Cancel::Earlier => "earlier",
+        Cancel::Later => "later",
     }
 }
 
