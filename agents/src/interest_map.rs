@@ -259,17 +259,7 @@ impl InterestMap {
 
     /// Uniform choice: a space, a goal in it and a strategy serving it.
     pub fn choose_uniform(&self, rng: &mut impl Rng) -> Option<Choice> {
-        let pairs: Vec<(usize, usize)> = (0..self.maps.len())
-            .flat_map(|i| {
-                (0..self.n_strategies)
-                    .filter(move |&s| self.allowed[i][s])
-                    .map(move |s| (i, s))
-            })
-            .collect();
-        if pairs.is_empty() {
-            return None;
-        }
-        let (i, s) = pairs[rng.random_range(0..pairs.len())];
+        let (i, s) = self.uniform_space_and_strategy(rng)?;
         let m = &self.maps[i];
         let root = Region::new([0.0; MAX_DIMS], [1.0; MAX_DIMS], 0);
         Some(Choice {
@@ -279,8 +269,26 @@ impl InterestMap {
         })
     }
 
-    /// Roulette wheel on (region, strategy) interest, uniform with probability `uniform` (or when
-    /// nothing has interest yet).
+    /// A space drawn uniformly among those some strategy serves, then a strategy serving it:
+    /// a space counts once however many regions it has split into, so that as one space splits
+    /// into many regions the others (one region each, often the complex ones) are not starved.
+    fn uniform_space_and_strategy(&self, rng: &mut impl Rng) -> Option<(usize, usize)> {
+        let served = |i: usize| (0..self.n_strategies).filter(move |&s| self.allowed[i][s]);
+        let spaces: Vec<usize> = (0..self.maps.len())
+            .filter(|&i| served(i).next().is_some())
+            .collect();
+        if spaces.is_empty() {
+            return None;
+        }
+        let i = spaces[rng.random_range(0..spaces.len())];
+        let n = served(i).count();
+        let s = served(i).nth(rng.random_range(0..n))?;
+        Some((i, s))
+    }
+
+    /// Roulette wheel on (region, strategy) interest; with probability `uniform` (or when nothing
+    /// has interest yet) a uniform draw instead: a space, then a region of it, then a strategy
+    /// serving it (see [`InterestMap::uniform_space_and_strategy`]).
     pub fn choose(&self, rng: &mut impl Rng) -> Option<Choice> {
         // The (space, region, strategy, interest) entries, walked rather than collected: a map
         // of thousands of regions would otherwise build a vector of hundreds of KiB at every
@@ -299,8 +307,9 @@ impl InterestMap {
         if count == 0 {
             return None;
         }
-        let (i, r, s, _) = if total <= 0.0 || rng.random::<f64>() < self.uniform {
-            entries().nth(rng.random_range(0..count))?
+        let (i, r, s) = if total <= 0.0 || rng.random::<f64>() < self.uniform {
+            let (i, s) = self.uniform_space_and_strategy(rng)?;
+            (i, rng.random_range(0..self.maps[i].regions.len()), s)
         } else {
             let mut t = rng.random::<f64>() * total;
             let picked = entries().find(|e| {
@@ -311,7 +320,8 @@ impl InterestMap {
                 false
             });
             // Past the end only by rounding: the last entry.
-            picked.or_else(|| entries().last())?
+            let (i, r, s, _) = picked.or_else(|| entries().last())?;
+            (i, r, s)
         };
         let m = &self.maps[i];
         Some(Choice {
@@ -495,5 +505,31 @@ mod tests {
             let c = map.choose(&mut rng).unwrap();
             assert!(!(c.space == Space::Omega0 && c.strategy == 1));
         }
+    }
+
+    /// The uniform floor draws a space first: omega0 split into hundreds of regions gets no more
+    /// of it than omega3 with its one region.
+    #[test]
+    fn the_uniform_floor_starves_no_space() {
+        let spaces = [Space::Omega0, Space::Omega3];
+        let mut map = InterestMap::new(&spaces, vec![vec![true, true]; 2], 20, 10, 1.0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        for _ in 0..5000 {
+            let p = [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)];
+            map.add(Space::Omega0, &p, 0, rng.random_range(0.0..1.0));
+        }
+        let regions = map.regions(Space::Omega0).len();
+        assert!(regions > 100, "omega0 split into {regions} regions");
+        assert_eq!(map.regions(Space::Omega3).len(), 1);
+        let draws = 4000;
+        let omega3 = (0..draws)
+            .filter_map(|_| map.choose(&mut rng))
+            .filter(|c| c.space == Space::Omega3)
+            .count();
+        let share = omega3 as f64 / draws as f64;
+        assert!(
+            (share - 0.5).abs() < 0.05,
+            "omega3 drawn {share} of the time"
+        );
     }
 }
