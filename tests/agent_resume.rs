@@ -17,11 +17,12 @@ const ITERATIONS: usize = 10_000;
 const CHECKPOINT_EVERY: usize = 2000;
 const SEED: &str = "7";
 
-const FILES: [&str; 5] = [
+const FILES: [&str; 6] = [
     "evaluation.csv",
     "execution.csv",
     "choices.csv",
     "hierarchy.csv",
+    "routes.csv",
     "action_sizes.csv",
 ];
 

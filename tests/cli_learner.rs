@@ -11,11 +11,12 @@ fn read(p: &str) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{p}: {e}"))
 }
 
-const FILES: [&str; 5] = [
+const FILES: [&str; 6] = [
     "evaluation.csv",
     "execution.csv",
     "choices.csv",
     "hierarchy.csv",
+    "routes.csv",
     "action_sizes.csv",
 ];
 
@@ -59,6 +60,7 @@ fn a_run_writes_its_files_and_a_seed_fixes_them() {
     );
     assert!(read(&format!("{a}/hierarchy.csv"))
         .starts_with("algorithm,run,space,procedure_space,count\n"));
+    assert!(read(&format!("{a}/routes.csv")).starts_with("algorithm,run,space,route,count\n"));
     assert!(read(&format!("{a}/action_sizes.csv")).starts_with("algorithm,run,space,size,count\n"));
     let eval = read(&format!("{a}/evaluation.csv"));
     assert_eq!(

@@ -9,11 +9,12 @@ use std::time::{Duration, Instant};
 use support::procs::Proc;
 use support::{ok, refused, sgim, Scratch};
 
-const FILES: [&str; 5] = [
+const FILES: [&str; 6] = [
     "evaluation.csv",
     "execution.csv",
     "choices.csv",
     "hierarchy.csv",
+    "routes.csv",
     "action_sizes.csv",
 ];
 

@@ -37,6 +37,7 @@ fn sgim_pb_ends_lowest_and_random_actions_never_reach_the_complex_spaces() {
                 iterations: 8000,
                 seed,
                 evaluate_every: 8000,
+                evaluate_at: Vec::new(),
                 execution_sample: 0,
             };
             Run::new(&ctx, &spec).execute().unwrap().output

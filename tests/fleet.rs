@@ -83,6 +83,7 @@ fn the_local_fleet_learns_and_transfers_end_to_end() {
         "execution.csv",
         "choices.csv",
         "hierarchy.csv",
+        "routes.csv",
     ] {
         let a = std::fs::read(out.join("right").join(f)).unwrap();
         let b = std::fs::read(dir.0.join("single").join(f)).unwrap();

@@ -4,9 +4,10 @@
 //! - `execution`: execute M(goal) from the reset state and measure the distance actually reached
 //!   (what a user of the learned skill gets), on a sample of the testbench.
 //!
-//! Also what the final inverse model uses for each goal: the route (hierarchy) and action size.
+//! Also what the final inverse model does with each goal: the procedural space its procedure
+//! search chooses (the hierarchy), its route and its action's size.
 
-use crate::inverse_model::Route;
+use crate::inverse_model::{procedure_space, Route};
 use crate::learner::Learner;
 use crate::testbench::Goal;
 use common::Space;
@@ -76,23 +77,30 @@ pub fn execution<'a>(
     summarise(&errs)
 }
 
-/// How the final inverse model reaches each goal, counted per (space, route) and per
-/// (space, action size); goals M has nothing for are left out.
-#[allow(clippy::type_complexity)]
-pub fn routes<'a>(
-    learner: &Learner,
-    goals: impl IntoIterator<Item = &'a Goal>,
-) -> (
-    BTreeMap<(Space, Route), usize>,
-    BTreeMap<(Space, usize), usize>,
-) {
-    let mut hierarchy = BTreeMap::new();
-    let mut sizes = BTreeMap::new();
+/// What the final inverse model does with the testbench, goal by goal, counted.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Routes {
+    /// (space, procedural space M's procedure search chooses) -> goals; `None` when the memory
+    /// holds no procedure for the space (the paper's hierarchy, section 5.1.1).
+    pub hierarchy: BTreeMap<(Space, Option<(Space, Space)>), usize>,
+    /// (space, how M reaches the goal: an action, or a procedure of a pair) -> goals.
+    pub routes: BTreeMap<(Space, Route), usize>,
+    /// (space, primitives of M's action) -> goals.
+    pub sizes: BTreeMap<(Space, usize), usize>,
+}
+
+/// Every testbench goal through the final inverse model: the procedural space its procedure
+/// search chooses, whether M then reaches the goal through a procedure or by an action, and the
+/// action's size. Goals M has nothing for count in `hierarchy` only.
+pub fn routes<'a>(learner: &Learner, goals: impl IntoIterator<Item = &'a Goal>) -> Routes {
+    let mut out = Routes::default();
     for g in goals {
+        let chosen = procedure_space(learner.memory(), g.space, &g.values);
+        *out.hierarchy.entry((g.space, chosen)).or_default() += 1;
         if let Some(plan) = learner.inverse(g.space, &g.values) {
-            *hierarchy.entry((g.space, plan.route)).or_default() += 1;
-            *sizes.entry((g.space, plan.action.len())).or_default() += 1;
+            *out.routes.entry((g.space, plan.route)).or_default() += 1;
+            *out.sizes.entry((g.space, plan.action.len())).or_default() += 1;
         }
     }
-    (hierarchy, sizes)
+    out
 }

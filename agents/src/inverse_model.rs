@@ -1,8 +1,10 @@
-//! The inverse model M (paper, section 3.2): for a goal, the best of the stored action with the
-//! lowest perf and the stored procedure with the lowest perf, whose subgoals are solved again by
-//! M, recursively (bounded depth). The result is always a flat sequence of primitives.
+//! The inverse model M (paper, section 3.2): for a goal, the better of the stored action of least
+//! perf and the stored procedure of least perf (both exactly, over the whole memory of the
+//! goal's space: [`crate::perf_index`]), the procedure's subgoals solved again by M, recursively
+//! (bounded depth), and judged by the action it becomes now. The result is always a flat
+//! sequence of primitives.
 
-use crate::memory::{best, Memory};
+use crate::memory::Memory;
 use common::{Action, Space};
 
 /// How M reached a goal at its top level: by an action, or by a procedure of a pair of spaces.
@@ -32,52 +34,65 @@ pub struct Plan {
 }
 
 /// M(goal): `None` when the memory holds nothing for the goal's space.
-pub fn inverse(
-    memory: &Memory,
-    space: Space,
-    goal: &[f64],
-    k: usize,
-    max_depth: usize,
-) -> Option<Plan> {
-    solve(memory, space, goal, k, max_depth)
-}
-
-fn solve(memory: &Memory, space: Space, goal: &[f64], k: usize, depth: usize) -> Option<Plan> {
-    let act = best(&memory.nearest_actions(space, goal, k));
-    let proc_ = if depth > 0 {
-        best(&memory.nearest_procedures(space, goal, k))
-    } else {
-        None
-    };
-    // Ties go to the stored action: carrying out a procedure stores both its record and the
-    // action it became, with the same outcome and length, and the stored action replays exactly
-    // while the procedure's subgoals, solved again by today's memory, may land elsewhere.
-    if let Some(p) = proc_ {
-        if act.is_none_or(|a| p.perf < a.perf) {
-            let rec = memory.procedure(p.id);
-            let [s1, s2] = rec.procedure.spaces;
-            let [g1, g2] = &rec.procedure.subgoals;
-            if let (Some(a1), Some(a2)) = (
-                solve(memory, s1, g1, k, depth - 1),
-                solve(memory, s2, g2, k, depth - 1),
-            ) {
-                // The procedure's perf with the length of the action it becomes now (its
-                // subgoals' plans may be shorter or longer than when it was recorded).
-                let action = a1.action.concat(&a2.action);
-                let perf = p.distance * memory.gamma().powf(action.len() as f64);
-                if act.is_none_or(|a| perf < a.perf) {
-                    return Some(Plan {
-                        action,
-                        route: Route::Procedure(s1, s2),
-                        perf,
-                    });
-                }
-            }
-        }
-    }
-    act.map(|a| Plan {
+pub fn inverse(memory: &Memory, space: Space, goal: &[f64], max_depth: usize) -> Option<Plan> {
+    let act = memory.best_action(space, goal).map(|a| Plan {
         action: memory.action_of(memory.record(a.id)),
         route: Route::Action,
         perf: a.perf,
+    });
+    let procedure = if max_depth > 0 {
+        procedure_plan(memory, space, goal, max_depth, act.as_ref().map(|a| a.perf))
+    } else {
+        None
+    };
+    match (act, procedure) {
+        // On a tie the action: carrying a procedure out also stores the action it became, with
+        // the same outcome and length, and that action replays exactly, while the procedure's
+        // subgoals solved again may make another, never executed one. Measured (seed 1 and 2,
+        // 25,000 iterations): ties to the procedure raised both errors
+        // (docs/learner.md#departures-and-readings).
+        (Some(a), Some(p)) => Some(if p.perf < a.perf { p } else { a }),
+        (a, p) => a.or(p),
+    }
+}
+
+/// The procedural space M's procedure search chooses for `goal`: the pair of spaces of the own
+/// procedure record of least perf (the paper's hierarchy measure, section 5.1.1), whether or
+/// not M then prefers an action.
+pub fn procedure_space(memory: &Memory, space: Space, goal: &[f64]) -> Option<(Space, Space)> {
+    let p = memory.best_procedure(space, goal)?;
+    let [s1, s2] = memory.procedure(p.id).procedure.spaces;
+    Some((s1, s2))
+}
+
+/// The own procedure record of least perf, its subgoals solved again by M (one level less), as
+/// the action it becomes now: perf = d * gamma^n with the recorded distance d and the length n of
+/// today's action (its subgoals' plans may be shorter or longer than when it was recorded).
+/// Not solved when it cannot beat `to_beat` whatever it becomes: its action has at least one
+/// primitive per subgoal, so its perf is at least d * gamma^2 (gamma >= 1), and the recursion,
+/// M's costliest part, is skipped for most goals.
+fn procedure_plan(
+    memory: &Memory,
+    space: Space,
+    goal: &[f64],
+    depth: usize,
+    to_beat: Option<f64>,
+) -> Option<Plan> {
+    let p = memory.best_procedure(space, goal)?;
+    let gamma = memory.gamma();
+    if gamma >= 1.0 && to_beat.is_some_and(|b| p.distance * gamma * gamma >= b) {
+        return None;
+    }
+    let rec = memory.procedure(p.id);
+    let [s1, s2] = rec.procedure.spaces;
+    let [g1, g2] = &rec.procedure.subgoals;
+    let a1 = inverse(memory, s1, g1, depth - 1)?;
+    let a2 = inverse(memory, s2, g2, depth - 1)?;
+    let action = a1.action.concat(&a2.action);
+    let perf = p.distance * gamma.powf(action.len() as f64);
+    Some(Plan {
+        action,
+        route: Route::Procedure(s1, s2),
+        perf,
     })
 }

@@ -265,13 +265,7 @@ impl Learner {
 
     /// M(goal), exploiting the memory.
     pub fn inverse(&self, space: Space, goal: &[f64]) -> Option<Plan> {
-        inverse(
-            &self.memory,
-            space,
-            goal,
-            self.params.k,
-            self.params.max_depth,
-        )
+        inverse(&self.memory, space, goal, self.params.max_depth)
     }
 
     /// One episode. `None` for a learner that does not learn.

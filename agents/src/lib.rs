@@ -30,6 +30,7 @@ pub mod interest_map;
 pub mod inverse_model;
 pub mod learner;
 pub mod memory;
+pub mod perf_index;
 pub mod stats;
 pub mod strategy;
 pub mod testbench;

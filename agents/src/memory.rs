@@ -1,18 +1,26 @@
 //! The learner's memory (paper, section 3.3: Memo): every step of every action it executed, with
 //! the outcomes reached so far, and every procedure it carried out, with what it reached.
 //!
-//! Indexed by one kd-tree per outcome space for actions and one per outcome space for procedures
-//! (not one per pair of spaces: the pair is kept in the record and the k nearest procedures of
-//! every pair compete on perf, docs/design.md#memory-and-the-inverse-model), all incremental. A
-//! transferred procedure dataset (SGIM-TL) has indexes of its own: it serves local exploration of
-//! procedures only, never the inverse model's exploitation, interest or evaluation.
+//! Indexed per outcome space for actions and per outcome space for procedures (not per pair of
+//! spaces: the pair is kept in the record and procedures of every pair compete on perf), each
+//! index searched exactly for the least perf ([`PerfIndex`]), all incremental. A transferred
+//! procedure dataset (SGIM-TL) has indexes of its own: it serves local exploration of procedures
+//! only, never the inverse model's exploitation, interest or evaluation.
+//!
+//! No duplicate records: an action step whose outcome in a space is exactly one already indexed
+//! there, by a step no longer, is not indexed again (its record stays, for the action's longer
+//! steps). Such a copy could never be M's choice (the stored one is as near and no longer), and
+//! copies would crowd the neighbours a local regression uses: the noise-free replay of a
+//! sub-action, part of every procedure carried out, reaches its outcomes again exactly.
 
 use crate::error::StateError;
-use crate::index::{Neighbour, OutcomeIndex};
+use crate::index::OutcomeIndex;
+use crate::perf_index::{Best, PerfIndex};
 use common::outcome::{Bounds, MAX_DIMS, N_SPACES};
 use common::teacher::Procedure;
 use common::{Action, Outcome, Outcomes, Space};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use std::collections::HashMap;
 
 /// One step of an executed action: the prefix of `len` primitives of episode `episode`. Its
 /// outcomes live in the indexes (see [`Memory::add_episode`]).
@@ -95,14 +103,15 @@ impl<'de> Deserialize<'de> for ProcedureRecord {
 
 /// What a checkpoint keeps of a memory: everything but the bounds and gamma (the run's
 /// parameters) and the transferred dataset (given again at resume). The indexes are stored as
-/// their points and rebuilt by inserting them again ([`OutcomeIndex`]'s serde).
+/// their points and rebuilt by inserting them again ([`OutcomeIndex`]'s serde), the per-length
+/// ones from the records' lengths ([`PerfIndex::rebuild`]).
 #[derive(Serialize)]
 pub struct MemoryRef<'a> {
     actions: &'a [Action],
     records: &'a [Record],
-    action_index: &'a [OutcomeIndex],
+    action_index: Vec<&'a OutcomeIndex>,
     procedures: &'a [ProcedureRecord],
-    procedure_index: &'a [OutcomeIndex],
+    procedure_index: Vec<&'a OutcomeIndex>,
 }
 
 /// An action as stored (checked again when restored).
@@ -122,14 +131,38 @@ pub struct MemoryState {
     procedure_index: Vec<OutcomeIndex>,
 }
 
-/// A stored candidate found near a goal, with its performance d * gamma^n and its outcome
-/// (normalised).
+/// A stored record found for a goal: its id, distance, length n, performance d * gamma^n and
+/// outcome (normalised).
 #[derive(Debug, Clone, Copy)]
 pub struct Candidate {
     pub id: u32,
     pub distance: f64,
+    pub len: usize,
     pub perf: f64,
     pub outcome: [f64; MAX_DIMS],
+}
+
+impl From<Best> for Candidate {
+    fn from(b: Best) -> Self {
+        Candidate {
+            id: b.neighbour.item,
+            distance: b.neighbour.dist2.sqrt(),
+            len: b.len,
+            perf: b.perf,
+            outcome: b.neighbour.point,
+        }
+    }
+}
+
+/// The exact key of a normalised outcome of a space (-0 and +0 alike).
+type OutcomeKey = (usize, [u64; MAX_DIMS]);
+
+fn outcome_key(s: Space, normalised: &[f64]) -> OutcomeKey {
+    let mut bits = [0u64; MAX_DIMS];
+    for (b, v) in bits.iter_mut().zip(&normalised[..s.dims()]) {
+        *b = (v + 0.0).to_bits();
+    }
+    (s.index(), bits)
 }
 
 #[derive(Debug)]
@@ -138,17 +171,19 @@ pub struct Memory {
     gamma: f64,
     actions: Vec<Action>,
     records: Vec<Record>,
-    action_index: Vec<OutcomeIndex>,
+    action_index: Vec<PerfIndex>,
+    /// The shortest length at which each indexed action outcome was reached.
+    shortest: HashMap<OutcomeKey, u32>,
     procedures: Vec<ProcedureRecord>,
-    procedure_index: Vec<OutcomeIndex>,
+    procedure_index: Vec<PerfIndex>,
     transferred: Vec<ProcedureRecord>,
-    transferred_index: Vec<OutcomeIndex>,
+    transferred_index: Vec<PerfIndex>,
 }
 
-fn indexes() -> Vec<OutcomeIndex> {
+fn indexes() -> Vec<PerfIndex> {
     Space::ALL
         .iter()
-        .map(|s| OutcomeIndex::new(s.dims()))
+        .map(|s| PerfIndex::new(s.dims()))
         .collect()
 }
 
@@ -161,6 +196,7 @@ impl Memory {
             actions: Vec::new(),
             records: Vec::new(),
             action_index: indexes(),
+            shortest: HashMap::new(),
             procedures: Vec::new(),
             procedure_index: indexes(),
             transferred: Vec::new(),
@@ -173,9 +209,9 @@ impl Memory {
         MemoryRef {
             actions: &self.actions,
             records: &self.records,
-            action_index: &self.action_index,
+            action_index: self.action_index.iter().map(PerfIndex::all).collect(),
             procedures: &self.procedures,
-            procedure_index: &self.procedure_index,
+            procedure_index: self.procedure_index.iter().map(PerfIndex::all).collect(),
         }
     }
 
@@ -238,11 +274,29 @@ impl Memory {
                 }
             }
         }
+        let records = state.records;
+        let procedures = state.procedures;
+        self.action_index = state
+            .action_index
+            .into_iter()
+            .map(|idx| PerfIndex::rebuild(idx, |id| records[id as usize].len as usize))
+            .collect();
+        self.procedure_index = state
+            .procedure_index
+            .into_iter()
+            .map(|idx| PerfIndex::rebuild(idx, |id| procedures[id as usize].len))
+            .collect();
+        self.shortest.clear();
+        for (s, idx) in Space::ALL.iter().zip(&self.action_index) {
+            for (point, id) in idx.all().entries() {
+                let len = records[id as usize].len;
+                let shortest = self.shortest.entry(outcome_key(*s, point)).or_insert(len);
+                *shortest = (*shortest).min(len);
+            }
+        }
         self.actions = actions;
-        self.records = state.records;
-        self.action_index = state.action_index;
-        self.procedures = state.procedures;
-        self.procedure_index = state.procedure_index;
+        self.records = records;
+        self.procedures = procedures;
         Ok(())
     }
 
@@ -260,26 +314,25 @@ impl Memory {
     }
 
     /// Stores an executed action and the outcomes of its completed steps (one record each).
-    /// A step's outcome in a space is indexed only when it differs from the step before's: the
-    /// shorter prefix reaches the same point with a better perf, so the longer one could never be
-    /// chosen, and the indexes stay small.
+    /// A step's outcome in a space is indexed only when no step as short or shorter reached
+    /// exactly that point before (of this action, the step before; of any other), as this
+    /// module's documentation says why.
     pub fn add_episode(&mut self, action: &Action, steps: &[Outcomes]) {
         let episode = self.actions.len() as u32;
         self.actions.push(action.clone());
-        let mut prev = Outcomes::default();
         for (i, o) in steps.iter().enumerate() {
             let id = self.records.len() as u32;
+            let len = (i + 1) as u32;
             for (s, out) in o.iter() {
-                if prev.get(s) != Some(out) {
-                    let n = self.normalise(s, out.as_slice());
-                    self.action_index[s.index()].insert(&n, id);
+                let n = self.normalise(s, out.as_slice());
+                let key = outcome_key(s, &n);
+                if self.shortest.get(&key).is_some_and(|&l| l <= len) {
+                    continue;
                 }
+                self.shortest.insert(key, len);
+                self.action_index[s.index()].insert(&n, id, len as usize);
             }
-            prev = *o;
-            self.records.push(Record {
-                episode,
-                len: (i + 1) as u32,
-            });
+            self.records.push(Record { episode, len });
         }
     }
 
@@ -311,13 +364,13 @@ impl Memory {
     fn push_procedure(
         bounds: &[Bounds; N_SPACES],
         list: &mut Vec<ProcedureRecord>,
-        index: &mut [OutcomeIndex],
+        index: &mut [PerfIndex],
         record: ProcedureRecord,
     ) {
         let id = list.len() as u32;
         for (s, out) in record.outcomes.iter() {
             let n = bounds[s.index()].normalise(out.as_slice());
-            index[s.index()].insert(&n, id);
+            index[s.index()].insert(&n, id, record.len);
         }
         list.push(record);
     }
@@ -386,43 +439,53 @@ impl Memory {
         }
     }
 
-    fn candidates(&self, found: Vec<Neighbour>, len_of: impl Fn(u32) -> usize) -> Vec<Candidate> {
-        found
+    /// The action record of least perf for `goal` in space `s`, over the whole memory (M).
+    pub fn best_action(&self, s: Space, goal: &[f64]) -> Option<Candidate> {
+        let n = self.normalise(s, goal);
+        self.action_index[s.index()]
+            .best(&n, self.gamma)
+            .map(Candidate::from)
+    }
+
+    /// The own procedure record of least perf for `goal` in space `s`.
+    pub fn best_procedure(&self, s: Space, goal: &[f64]) -> Option<Candidate> {
+        let n = self.normalise(s, goal);
+        self.procedure_index[s.index()]
+            .best(&n, self.gamma)
+            .map(Candidate::from)
+    }
+
+    /// The transferred procedure record of least perf (SGIM-TL).
+    pub fn best_transferred(&self, s: Space, goal: &[f64]) -> Option<Candidate> {
+        let n = self.normalise(s, goal);
+        self.transferred_index[s.index()]
+            .best(&n, self.gamma)
+            .map(Candidate::from)
+    }
+
+    /// The `k` nearest action records of length `len` to `goal` in space `s`, nearest first
+    /// (the neighbours of a local regression).
+    pub fn nearest_actions_of_length(
+        &self,
+        s: Space,
+        goal: &[f64],
+        len: usize,
+        k: usize,
+    ) -> Vec<Candidate> {
+        let weight = self.gamma.powf(len as f64);
+        self.action_index[s.index()]
+            .nearest_of_length(&self.normalise(s, goal), len, k)
             .into_iter()
             .map(|n| {
                 let d = n.dist2.sqrt();
                 Candidate {
                     id: n.item,
                     distance: d,
-                    perf: d * self.gamma.powf(len_of(n.item) as f64),
+                    len,
+                    perf: d * weight,
                     outcome: n.point,
                 }
             })
             .collect()
     }
-
-    /// The `k` nearest action records to `goal` in space `s`, with their perf.
-    pub fn nearest_actions(&self, s: Space, goal: &[f64], k: usize) -> Vec<Candidate> {
-        let found = self.action_index[s.index()].nearest(&self.normalise(s, goal), k);
-        self.candidates(found, |id| self.records[id as usize].len as usize)
-    }
-
-    /// The `k` nearest own procedure records to `goal` in space `s`, with their perf.
-    pub fn nearest_procedures(&self, s: Space, goal: &[f64], k: usize) -> Vec<Candidate> {
-        let found = self.procedure_index[s.index()].nearest(&self.normalise(s, goal), k);
-        self.candidates(found, |id| self.procedures[id as usize].len)
-    }
-
-    /// The `k` nearest transferred procedure records (SGIM-TL).
-    pub fn nearest_transferred(&self, s: Space, goal: &[f64], k: usize) -> Vec<Candidate> {
-        let found = self.transferred_index[s.index()].nearest(&self.normalise(s, goal), k);
-        self.candidates(found, |id| self.transferred[id as usize].len)
-    }
-}
-
-/// The candidate with the lowest perf (the first on ties).
-pub fn best(c: &[Candidate]) -> Option<Candidate> {
-    c.iter()
-        .copied()
-        .reduce(|a, b| if b.perf < a.perf { b } else { a })
 }

@@ -353,6 +353,7 @@ fn spec(iterations: usize) -> RunSpec {
         iterations,
         seed: 1,
         evaluate_every: iterations,
+        evaluate_at: Vec::new(),
         execution_sample: 5,
     }
 }

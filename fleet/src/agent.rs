@@ -254,6 +254,7 @@ pub fn run_agent_checkpointed(
         iterations: spec.iterations,
         seed: spec.seed,
         evaluate_every: spec.evaluate_every,
+        evaluate_at: Vec::new(),
         execution_sample: spec.execution_sample,
     };
     let mut publisher = DatasetPublisher::new(session, &spec.name, &ctx.setup.name)?;

@@ -25,8 +25,10 @@ pub struct ChoiceRow {
     pub strategy: String,
 }
 
-/// One row of hierarchy.csv: how many testbench goals of a space the final inverse model reaches
-/// through a route (`action`, or the procedural space `omegaI,omegaJ`).
+/// One row of hierarchy.csv or routes.csv. hierarchy.csv: how many testbench goals of a space
+/// the final inverse model's procedure search answers with the procedural space `omegaI,omegaJ`
+/// (`none`: no procedure stored). routes.csv: how many it reaches through a route (`action`, or
+/// a procedure of `omegaI,omegaJ`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RouteRow {
     pub algorithm: String,
@@ -53,11 +55,31 @@ pub struct Data {
     pub execution: Vec<ErrorRow>,
     pub choices: Vec<ChoiceRow>,
     pub hierarchy: Vec<RouteRow>,
+    /// Empty for a folder written before routes.csv existed.
+    pub routes: Vec<RouteRow>,
     pub sizes: Vec<SizeRow>,
     /// Algorithms in the order they first appear in evaluation.csv.
     pub algorithms: Vec<String>,
     /// The setup's spaces (those evaluated), in space order.
     pub spaces: Vec<String>,
+}
+
+/// The rows of hierarchy.csv or routes.csv (`column`: the route's column), none if it is absent.
+fn route_rows(dir: &Path, name: &str, column: &str) -> Result<Vec<RouteRow>, ReportError> {
+    let file = dir.join(name);
+    rows(dir, name, &format!("algorithm,run,space,{column},count"))?
+        .unwrap_or_default()
+        .into_iter()
+        .map(|(line, f)| {
+            Ok(RouteRow {
+                algorithm: f[0].clone(),
+                run: parse(&file, line, "run", &f[1])?,
+                space: f[2].clone(),
+                route: f[3].clone(),
+                count: parse(&file, line, "count", &f[4])?,
+            })
+        })
+        .collect()
 }
 
 /// Splits a CSV line; fields may be quoted (hierarchy.csv quotes its routes).
@@ -185,24 +207,8 @@ impl Data {
                 })
             })
             .collect::<Result<Vec<_>, ReportError>>()?;
-        let file = dir.join("hierarchy.csv");
-        let hierarchy = rows(
-            dir,
-            "hierarchy.csv",
-            "algorithm,run,space,procedure_space,count",
-        )?
-        .unwrap_or_default()
-        .into_iter()
-        .map(|(line, f)| {
-            Ok(RouteRow {
-                algorithm: f[0].clone(),
-                run: parse(&file, line, "run", &f[1])?,
-                space: f[2].clone(),
-                route: f[3].clone(),
-                count: parse(&file, line, "count", &f[4])?,
-            })
-        })
-        .collect::<Result<Vec<_>, ReportError>>()?;
+        let hierarchy = route_rows(dir, "hierarchy.csv", "procedure_space")?;
+        let routes = route_rows(dir, "routes.csv", "route")?;
         let file = dir.join("action_sizes.csv");
         let sizes = rows(dir, "action_sizes.csv", "algorithm,run,space,size,count")?
             .unwrap_or_default()
@@ -240,6 +246,7 @@ impl Data {
             execution,
             choices,
             hierarchy,
+            routes,
             sizes,
             algorithms,
             spaces,

@@ -669,37 +669,43 @@ pub fn choice_histograms(out: &Path, data: &Data) -> Result<Vec<Figure>, ReportE
     }])
 }
 
-/// Share of each procedural space among the goals of `space` the final inverse model reaches
-/// through a procedure: (first, second) -> share; and the share of the goals it reaches with a
-/// direct action.
-fn route_shares(
-    data: &Data,
-    algorithm: &str,
-    space: &str,
-) -> (BTreeMap<(String, String), f64>, f64) {
-    let mut total = 0.0;
-    let mut action = 0.0;
+/// Share of each procedural space among the goals of `space` for which the final inverse
+/// model's procedure search finds a procedure (hierarchy.csv): (first, second) -> share.
+fn procedural_shares(data: &Data, algorithm: &str, space: &str) -> BTreeMap<(String, String), f64> {
     let mut shares: BTreeMap<(String, String), f64> = BTreeMap::new();
     for r in data
         .hierarchy
         .iter()
         .filter(|r| r.algorithm == algorithm && r.space == space)
     {
-        total += r.count as f64;
-        match r.route.split_once(',') {
-            Some((a, b)) => {
-                *shares.entry((a.to_string(), b.to_string())).or_default() += r.count as f64
-            }
-            None => action += r.count as f64,
+        if let Some((a, b)) = r.route.split_once(',') {
+            *shares.entry((a.to_string(), b.to_string())).or_default() += r.count as f64;
         }
     }
-    let procedures = total - action;
-    if procedures > 0.0 {
+    let total: f64 = shares.values().sum();
+    if total > 0.0 {
         for v in shares.values_mut() {
-            *v /= procedures;
+            *v /= total;
         }
     }
-    (shares, if total > 0.0 { action / total } else { 0.0 })
+    shares
+}
+
+/// Share of the goals of `space` the final inverse model reaches through a procedure rather than
+/// by an action (routes.csv), if that file has rows for them.
+fn through_procedure(data: &Data, algorithm: &str, space: &str) -> Option<f64> {
+    let (mut total, mut procedure) = (0.0, 0.0);
+    for r in data
+        .routes
+        .iter()
+        .filter(|r| r.algorithm == algorithm && r.space == space)
+    {
+        total += r.count as f64;
+        if r.route.contains(',') {
+            procedure += r.count as f64;
+        }
+    }
+    (total > 0.0).then(|| procedure / total)
 }
 
 /// White to dark blue; the square root spreads the small shares most cells hold.
@@ -789,8 +795,8 @@ fn draw_heatmap<DB: DrawingBackend>(
 /// A panel's title, its shares per procedural space and the ground truth.
 type HeatPanel<'a> = (String, BTreeMap<(String, String), f64>, (&'a str, &'a str));
 
-/// The discovered hierarchy: for each algorithm whose inverse model uses procedures and each
-/// complex space, the share of each procedural space among the testbench goals' routes.
+/// The discovered hierarchy: for each algorithm whose memory holds procedures and each complex
+/// space, the share of each procedural space M's procedure search chooses for its goals.
 pub fn hierarchy(out: &Path, data: &Data) -> Result<Vec<Figure>, ReportError> {
     let complex: Vec<&(&str, &str, &str)> = GROUND_TRUTH
         .iter()
@@ -812,12 +818,11 @@ pub fn hierarchy(out: &Path, data: &Data) -> Result<Vec<Figure>, ReportError> {
         .iter()
         .flat_map(|a| {
             complex.iter().map(move |g| {
-                let (shares, action) = route_shares(data, a, g.0);
-                (
-                    format!("{a}: {} (direct actions {:.0}%)", g.0, action * 100.0),
-                    shares,
-                    (g.1, g.2),
-                )
+                let title = match through_procedure(data, a, g.0) {
+                    Some(p) => format!("{a}: {} (M via a procedure {:.0}%)", g.0, p * 100.0),
+                    None => format!("{a}: {}", g.0),
+                };
+                (title, procedural_shares(data, a, g.0), (g.1, g.2))
             })
         })
         .collect();
@@ -837,7 +842,7 @@ pub fn hierarchy(out: &Path, data: &Data) -> Result<Vec<Figure>, ReportError> {
         stem: "hierarchy".into(),
         title: "Discovered task hierarchy".into(),
         caption: format!(
-            "For each complex outcome space, among the testbench goals the final inverse model reaches through a procedure, the share of each procedural space (first subgoal's space down, second's across), summed over the runs (the paper's figure 5); the title gives the share of the space's goals reached by a direct action instead. The red square is the ground truth: {}.",
+            "For each complex outcome space, the share of each procedural space (first subgoal's space down, second's across) that the final inverse model's procedure search chooses for the space's testbench goals, summed over the runs: the paper's measure of the hierarchy (its section 5.1.1 and figure 5). The title gives the share of the goals M then reaches through a procedure rather than by an action. The red square is the ground truth: {}.",
             complex
                 .iter()
                 .map(|g| format!("{} → ({}, {})", g.0, g.1, g.2))

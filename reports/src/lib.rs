@@ -200,7 +200,7 @@ pub fn write(dir: &Path, out: &Path) -> Result<Report, ReportError> {
             figures::choice_histograms(out, &data)?,
         ),
         (
-            "discovered hierarchy: no algorithm's inverse model uses procedures in a complex space (hierarchy.csv)",
+            "discovered hierarchy: no algorithm stores a procedure for a complex space (hierarchy.csv)",
             figures::hierarchy(out, &data)?,
         ),
         (

@@ -30,8 +30,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
-/// Bumped whenever the payload's layout changes.
-pub const FORMAT_VERSION: u32 = 1;
+/// Bumped whenever the payload's layout, or what the learner makes of it, changes (2: the run's
+/// `evaluate_at`, and a memory that stores no duplicate record, issue 15).
+pub const FORMAT_VERSION: u32 = 2;
 /// The checkpoint's name in a run's folder.
 pub const FILE_NAME: &str = "checkpoint.bin";
 const MAGIC: [u8; 8] = *b"SGIMCKPT";
@@ -121,6 +122,7 @@ pub struct RunIdentity {
     pub seed: u64,
     pub iterations: usize,
     pub evaluate_every: usize,
+    pub evaluate_at: Vec<usize>,
     pub execution_sample: usize,
     pub transferred: usize,
     /// Fingerprint of the transferred dataset (0 without one).
@@ -165,6 +167,7 @@ impl RunIdentity {
             seed: spec.seed,
             iterations: spec.iterations,
             evaluate_every: spec.evaluate_every,
+            evaluate_at: spec.evaluate_at.clone(),
             execution_sample: spec.execution_sample,
             transferred: transfer.map_or(0, |t| t.len()),
             transfer_hash,
@@ -234,6 +237,13 @@ impl RunIdentity {
             if x != y {
                 return differs(field, x.to_string(), y.to_string());
             }
+        }
+        if a.evaluate_at != b.evaluate_at {
+            return differs(
+                "evaluate_at",
+                format!("{:?}", a.evaluate_at),
+                format!("{:?}", b.evaluate_at),
+            );
         }
         if a.transfer_hash != b.transfer_hash {
             return differs(

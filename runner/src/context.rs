@@ -27,6 +27,9 @@ pub struct RunSpec {
     pub iterations: usize,
     pub seed: u64,
     pub evaluate_every: usize,
+    /// Iterations evaluated besides every `evaluate_every` (early ones, where a transferred
+    /// dataset's advantage shows), increasing.
+    pub evaluate_at: Vec<usize>,
     /// Goals per space evaluated in execution mode.
     pub execution_sample: usize,
 }

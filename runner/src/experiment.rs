@@ -30,6 +30,9 @@ pub struct ExperimentFile {
     pub runs: usize,
     pub iterations: usize,
     pub evaluate_every: usize,
+    /// Iterations evaluated besides every `evaluate_every`, increasing, within `iterations`.
+    #[serde(default)]
+    pub evaluate_at: Vec<usize>,
     pub seed: u64,
     /// Goals per space evaluated in execution mode.
     #[serde(default = "default_sample")]
@@ -206,6 +209,27 @@ impl Experiment {
                 return Err(bad(f, "must be at least 1".into()).into());
             }
         }
+        if let Some(w) = config.evaluate_at.windows(2).find(|w| w[0] >= w[1]) {
+            return Err(bad(
+                "evaluate_at",
+                format!("must increase ({} then {})", w[0], w[1]),
+            )
+            .into());
+        }
+        if let Some(&it) = config
+            .evaluate_at
+            .iter()
+            .find(|&&it| it == 0 || it > config.iterations)
+        {
+            return Err(bad(
+                "evaluate_at",
+                format!(
+                    "iteration {it} is outside 1..={} (iteration 0 is always evaluated)",
+                    config.iterations
+                ),
+            )
+            .into());
+        }
         if config.algorithms.is_empty() {
             return Err(bad("algorithms", "lists no algorithm".into()).into());
         }
@@ -277,6 +301,7 @@ impl Experiment {
                                 iterations,
                                 seed: t.seed.unwrap_or(config.seed),
                                 evaluate_every: config.evaluate_every.max(iterations / 10).max(1),
+                                evaluate_at: Vec::new(),
                                 execution_sample: 0,
                             },
                         }
@@ -328,6 +353,7 @@ impl Experiment {
                     iterations: c.iterations,
                     seed: c.seed.wrapping_add(r as u64),
                     evaluate_every: c.evaluate_every,
+                    evaluate_at: c.evaluate_at.clone(),
                     execution_sample: c.execution_sample,
                 });
             }

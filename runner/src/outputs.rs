@@ -1,6 +1,6 @@
 //! A run's files: the CSV files (evaluation.csv, execution.csv, choices.csv, hierarchy.csv,
-//! action_sizes.csv), summary.json and the name of its record. The same rows concatenate into an
-//! experiment's files, and `reports` reads them back.
+//! routes.csv, action_sizes.csv), summary.json and the name of its record. The same rows
+//! concatenate into an experiment's files, and `reports` reads them back.
 
 use crate::error::RunError;
 use agents::evaluation::MeanErrors;
@@ -24,8 +24,10 @@ pub struct RunOutput {
     pub executions: Vec<(usize, MeanErrors)>,
     /// (iteration, goal space, strategy name)
     pub choices: Vec<(usize, Space, String)>,
-    /// (space, route label, count)
+    /// (space, procedural space M's procedure search chooses or `none`, goals)
     pub hierarchy: Vec<(Space, String, usize)>,
+    /// (space, route label: `action` or a procedural space, goals)
+    pub routes: Vec<(Space, String, usize)>,
     /// (space, size, count)
     pub action_sizes: Vec<(Space, usize, usize)>,
     pub procedures: Vec<ProcedureRecord>,
@@ -50,6 +52,7 @@ pub fn csv_files(runs: &[RunOutput]) -> Vec<(&'static str, String)> {
     let mut execution = evaluation.clone();
     let mut choices = String::from("algorithm,run,iteration,space,strategy\n");
     let mut hierarchy = String::from("algorithm,run,space,procedure_space,count\n");
+    let mut routes = String::from("algorithm,run,space,route,count\n");
     let mut sizes = String::from("algorithm,run,space,size,count\n");
     for r in runs {
         errors_rows(&mut evaluation, r, &r.evaluations);
@@ -57,12 +60,10 @@ pub fn csv_files(runs: &[RunOutput]) -> Vec<(&'static str, String)> {
         for (it, s, st) in &r.choices {
             let _ = writeln!(choices, "{},{},{},{},{}", r.algorithm, r.run, it, s, st);
         }
-        for (s, route, c) in &r.hierarchy {
-            let _ = writeln!(
-                hierarchy,
-                "{},{},{},\"{}\",{}",
-                r.algorithm, r.run, s, route, c
-            );
+        for (file, rows) in [(&mut hierarchy, &r.hierarchy), (&mut routes, &r.routes)] {
+            for (s, route, c) in rows {
+                let _ = writeln!(file, "{},{},{},\"{}\",{}", r.algorithm, r.run, s, route, c);
+            }
         }
         for (s, n, c) in &r.action_sizes {
             let _ = writeln!(sizes, "{},{},{},{},{}", r.algorithm, r.run, s, n, c);
@@ -73,6 +74,7 @@ pub fn csv_files(runs: &[RunOutput]) -> Vec<(&'static str, String)> {
         ("execution.csv", execution),
         ("choices.csv", choices),
         ("hierarchy.csv", hierarchy),
+        ("routes.csv", routes),
         ("action_sizes.csv", sizes),
     ]
 }

@@ -17,7 +17,7 @@ use crate::outputs::{self, RunOutput};
 use crate::record::{RecordConfig, Recorder, RunMeta};
 use agents::evaluation;
 use agents::testbench::Goal;
-use agents::{Learner, ProcedureRecord};
+use agents::{Learner, ProcedureRecord, Route};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -325,7 +325,7 @@ impl<'a> Run<'a> {
                 Some(h) => h(&learner, it),
                 None => true,
             };
-            let due = it % every == 0 || it == n;
+            let due = it % every == 0 || it == n || spec.evaluate_at.binary_search(&it).is_ok();
             if due {
                 evaluate(
                     ctx,
@@ -364,7 +364,7 @@ impl<'a> Run<'a> {
                 break;
             }
         }
-        let (hierarchy, sizes) = evaluation::routes(&learner, &ctx.testbench.goals);
+        let routes = evaluation::routes(&learner, &ctx.testbench.goals);
         let learner_stats = learner.stats().clone();
         let output = RunOutput {
             algorithm: spec.algorithm.name.clone(),
@@ -375,11 +375,24 @@ impl<'a> Run<'a> {
             evaluations: rows.evaluations,
             executions: rows.executions,
             choices: rows.choices,
-            hierarchy: hierarchy
+            hierarchy: routes
+                .hierarchy
+                .into_iter()
+                .map(|((s, p), c)| {
+                    let label = p.map_or("none".into(), |(a, b)| Route::Procedure(a, b).label());
+                    (s, label, c)
+                })
+                .collect(),
+            routes: routes
+                .routes
                 .into_iter()
                 .map(|((s, r), c)| (s, r.label(), c))
                 .collect(),
-            action_sizes: sizes.into_iter().map(|((s, n), c)| (s, n, c)).collect(),
+            action_sizes: routes
+                .sizes
+                .into_iter()
+                .map(|((s, n), c)| (s, n, c))
+                .collect(),
             procedures: learner.memory().procedures().to_vec(),
             transferred_procedures: learner_stats.transferred_procedures,
             teacher_requests: learner_stats.teacher_requests.into_iter().collect(),

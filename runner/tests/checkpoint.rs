@@ -34,6 +34,7 @@ fn spec(algorithm: &str, iterations: usize, seed: u64) -> RunSpec {
         iterations,
         seed,
         evaluate_every: 100,
+        evaluate_at: Vec::new(),
         execution_sample: 10,
     }
 }

@@ -39,6 +39,7 @@ fn spec(algorithm: &str, iterations: usize, seed: u64) -> RunSpec {
         iterations,
         seed,
         evaluate_every: iterations / 4,
+        evaluate_at: Vec::new(),
         execution_sample: 10,
     }
 }
@@ -61,15 +62,43 @@ fn the_inverse_model_returns_the_stored_action_nearest_in_perf() {
     memory.add_episode(&a2, &[at(0.0, 0.0), at(0.511, 0.5)]);
     // Goal x = 0.5058: the two-primitive action is nearer (0.0052 against 0.0058) but its perf
     // 0.0052 * 1.44 loses to 0.0058 * 1.2: length counts.
-    let plan =
-        agents::inverse_model::inverse(&memory, Space::Omega0, &[0.5058, 0.5], 5, 4).unwrap();
+    let plan = agents::inverse_model::inverse(&memory, Space::Omega0, &[0.5058, 0.5], 4).unwrap();
     assert_eq!(plan.action, a1);
     // Goal x = 0.52: 0.009 * 1.44 beats 0.02 * 1.2.
-    let plan = agents::inverse_model::inverse(&memory, Space::Omega0, &[0.52, 0.5], 5, 4).unwrap();
+    let plan = agents::inverse_model::inverse(&memory, Space::Omega0, &[0.52, 0.5], 4).unwrap();
     assert_eq!(plan.action, a2);
-    let plan = agents::inverse_model::inverse(&memory, Space::Omega0, &[0.0, 0.01], 5, 4).unwrap();
+    let plan = agents::inverse_model::inverse(&memory, Space::Omega0, &[0.0, 0.01], 4).unwrap();
     assert_eq!(plan.action, a2.prefix(1));
     assert_eq!(memory.records().len(), 3);
+}
+
+#[test]
+fn an_outcome_reached_again_no_shorter_is_not_stored_again() {
+    let setup = Setup::load(&setup_path("planar-arm")).unwrap();
+    let world = setup.world();
+    let bounds = Space::ALL.map(|s| world.bounds(s));
+    let mut memory = Memory::new(bounds, 1.2);
+    let at = |x: f64, y: f64| {
+        let mut o = Outcomes::default();
+        o.set(Space::Omega0, Some(Outcome::new(&[x, y])));
+        o
+    };
+    let a = |n: usize| Action::new(7, vec![0.1; 7 * n]).unwrap();
+    memory.add_episode(&a(1), &[at(0.5, 0.5)]);
+    assert_eq!(memory.reached(Space::Omega0), 1);
+    // Replayed (a procedure's noise-free sub-action), then continued: the copy is not indexed.
+    memory.add_episode(&a(2), &[at(0.5, 0.5), at(0.2, 0.3)]);
+    assert_eq!(memory.reached(Space::Omega0), 2);
+    // Reached again by a longer step: not indexed either.
+    memory.add_episode(&a(3), &[at(0.0, 0.0), at(0.1, 0.1), at(0.2, 0.3)]);
+    assert_eq!(memory.reached(Space::Omega0), 4);
+    // By a shorter one: indexed, and M takes it.
+    memory.add_episode(&a(1), &[at(0.2, 0.3)]);
+    assert_eq!(memory.reached(Space::Omega0), 5);
+    let best = memory.best_action(Space::Omega0, &[0.2, 0.3]).unwrap();
+    assert_eq!((best.len, best.distance), (1, 0.0));
+    // Every step still has its record (a longer step's action needs its prefix).
+    assert_eq!(memory.records().len(), 7);
 }
 
 #[test]

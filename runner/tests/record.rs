@@ -132,6 +132,7 @@ fn spec(iterations: usize, seed: u64) -> RunSpec {
         iterations,
         seed,
         evaluate_every: 100,
+        evaluate_at: Vec::new(),
         execution_sample: 5,
     }
 }

@@ -226,6 +226,7 @@ pub fn run(a: Args) -> Result<()> {
         iterations: f.iterations,
         seed: f.seed,
         evaluate_every: f.evaluate_every,
+        evaluate_at: Vec::new(),
         execution_sample: f.execution_sample,
     };
     let bar = super::progress::bar(

@@ -1,10 +1,10 @@
 //! Goal-directed action optimisation (paper, section 3.3.1): a random action with probability
-//! p_random, else a local regression around the nearest actions of the best one's length (or
-//! that best action itself), plus noise.
+//! p_random, else a local regression on the k nearest actions of the length of M's best action
+//! (or that best action itself), plus noise.
 
 use super::{Attempt, Explorer};
 use crate::error::LearnerError;
-use crate::memory::{best, Candidate};
+use crate::memory::Candidate;
 use common::{Action, Space};
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;
@@ -14,17 +14,11 @@ pub fn attempt(x: &mut Explorer<'_>, space: Space, goal: &[f64]) -> Result<Attem
     if x.rng.random::<f64>() < p_random {
         return Ok(Attempt::action(x.random_action(x.params.random_length_max)));
     }
-    let cands = x.memory.nearest_actions(space, goal, x.params.k);
-    let Some(b) = best(&cands) else {
+    let memory = x.memory;
+    let Some(b) = memory.best_action(space, goal) else {
         return Ok(Attempt::action(x.random_action(x.params.random_length_max)));
     };
-    let memory = x.memory;
-    let len = memory.record(b.id).len;
-    let same: Vec<_> = cands
-        .iter()
-        .filter(|c| memory.record(c.id).len == len)
-        .copied()
-        .collect();
+    let same = memory.nearest_actions_of_length(space, goal, b.len, x.params.k);
     let base = if x.params.regression && same.len() > space.dims() + 1 {
         regress(x, space, goal, &same).unwrap_or_else(|| memory.action_of(memory.record(b.id)))
     } else {

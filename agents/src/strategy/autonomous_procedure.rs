@@ -4,7 +4,6 @@
 
 use super::{Attempt, Explorer};
 use crate::error::LearnerError;
-use crate::memory::best;
 use common::teacher::Procedure;
 use common::Space;
 use rand::Rng;
@@ -26,9 +25,9 @@ fn choose(x: &mut Explorer<'_>, space: Space, goal: &[f64]) -> Procedure {
     if x.rng.random::<f64>() < p_random {
         return random_procedure(x);
     }
-    let own = best(&memory.nearest_procedures(space, goal, x.params.k));
+    let own = memory.best_procedure(space, goal);
     let tr = if use_tr {
-        best(&memory.nearest_transferred(space, goal, x.params.k))
+        memory.best_transferred(space, goal)
     } else {
         None
     };

@@ -88,7 +88,7 @@ impl Explorer<'_> {
         let depth = self.params.max_depth.saturating_sub(1);
         let mut parts = Vec::with_capacity(2);
         for (s, g) in procedure.spaces.iter().zip(&procedure.subgoals) {
-            match inverse(self.memory, *s, g, self.params.k, depth) {
+            match inverse(self.memory, *s, g, depth) {
                 Some(plan) => parts.push(plan.action),
                 None => parts.push(self.random_action(1)),
             }

@@ -1,0 +1,190 @@
+//! The exact search behind M (paper, section 3.2): the record of least perf = d * gamma^n over
+//! every record of an outcome space, not among the k nearest by distance only.
+//!
+//! A record's perf grows with its distance d to the goal and with its length n, so a shorter
+//! record a little farther away can beat the nearest one. The records of a space are therefore
+//! indexed twice: once all together (for the nearest distance, which competence and evaluation
+//! use, and as a lower bound) and once per length. The best of length n is the nearest of that
+//! length; lengths are walked shortest first, and the walk stops as soon as even the nearest
+//! distance of all, d_min, could not beat the best found at the next length
+//! (d_min * gamma^n >= best perf, valid since gamma >= 1).
+
+use crate::index::{Neighbour, OutcomeIndex};
+
+/// One outcome space's records, as a whole and per length.
+#[derive(Debug)]
+pub struct PerfIndex {
+    all: OutcomeIndex,
+    /// `by_length[n - 1]` holds the records of length n.
+    by_length: Vec<OutcomeIndex>,
+}
+
+/// The record of least perf found for a goal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Best {
+    pub neighbour: Neighbour,
+    pub len: usize,
+    pub perf: f64,
+}
+
+impl PerfIndex {
+    pub fn new(dims: usize) -> Self {
+        PerfIndex {
+            all: OutcomeIndex::new(dims),
+            by_length: Vec::new(),
+        }
+    }
+
+    /// Rebuilds the per-length trees of a restored index (a checkpoint keeps only `all`), in the
+    /// points' insertion order, so that every tree is the one the saved run had.
+    pub fn rebuild(all: OutcomeIndex, len_of: impl Fn(u32) -> usize) -> Self {
+        let mut by_length: Vec<OutcomeIndex> = Vec::new();
+        let dims = all.dims();
+        for (point, item) in all.entries() {
+            Self::length_index(&mut by_length, dims, len_of(item)).insert(point, item);
+        }
+        PerfIndex { all, by_length }
+    }
+
+    fn length_index(
+        by_length: &mut Vec<OutcomeIndex>,
+        dims: usize,
+        len: usize,
+    ) -> &mut OutcomeIndex {
+        let len = len.max(1);
+        while by_length.len() < len {
+            by_length.push(OutcomeIndex::new(dims));
+        }
+        &mut by_length[len - 1]
+    }
+
+    /// Adds a record of length `len` at `point` (normalised coordinates).
+    pub fn insert(&mut self, point: &[f64], item: u32, len: usize) {
+        self.all.insert(point, item);
+        let dims = self.all.dims();
+        Self::length_index(&mut self.by_length, dims, len).insert(point, item);
+    }
+
+    /// Every record, whatever its length.
+    pub fn all(&self) -> &OutcomeIndex {
+        &self.all
+    }
+
+    pub fn len(&self) -> usize {
+        self.all.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.all.is_empty()
+    }
+
+    /// Distance (not squared) from `query` to the nearest record, if any.
+    pub fn nearest_distance(&self, query: &[f64]) -> Option<f64> {
+        self.all.nearest_distance(query)
+    }
+
+    /// The `k` nearest records of length `len`, nearest first.
+    pub fn nearest_of_length(&self, query: &[f64], len: usize, k: usize) -> Vec<Neighbour> {
+        match len.checked_sub(1).and_then(|i| self.by_length.get(i)) {
+            Some(idx) => idx.nearest(query, k),
+            None => Vec::new(),
+        }
+    }
+
+    /// The record of least perf = d * gamma^len, exactly; on a tie the shorter one, then the
+    /// earlier stored one.
+    pub fn best(&self, query: &[f64], gamma: f64) -> Option<Best> {
+        let d_min = self.all.nearest_distance(query)?;
+        let mut best: Option<Best> = None;
+        for (i, idx) in self.by_length.iter().enumerate() {
+            let len = i + 1;
+            let weight = gamma.powf(len as f64);
+            if let Some(b) = &best {
+                if gamma >= 1.0 && d_min * weight >= b.perf {
+                    break;
+                }
+            }
+            if let Some(n) = idx.nearest(query, 1).first() {
+                let perf = n.dist2.sqrt() * weight;
+                if best.is_none_or(|b| perf < b.perf) {
+                    best = Some(Best {
+                        neighbour: *n,
+                        len,
+                        perf,
+                    });
+                }
+            }
+        }
+        best
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// M's search against brute force: random memories with many lengths and repeated points.
+    #[test]
+    fn the_best_perf_is_the_brute_force_minimum() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for (dims, gamma) in [(2, 1.2f64), (3, 1.05), (4, 2.0), (2, 1.0)] {
+            let mut idx = PerfIndex::new(dims);
+            let mut records: Vec<(Vec<f64>, usize)> = Vec::new();
+            for i in 0..2500u32 {
+                let p: Vec<f64> = if i % 4 == 0 && !records.is_empty() {
+                    records[rng.random_range(0..records.len())].0.clone()
+                } else {
+                    (0..dims).map(|_| rng.random_range(0.0..1.0)).collect()
+                };
+                let len = rng.random_range(1..=12);
+                idx.insert(&p, i, len);
+                records.push((p, len));
+                if i % 53 == 0 {
+                    let q: Vec<f64> = (0..dims).map(|_| rng.random_range(-0.2..1.2)).collect();
+                    let want = records
+                        .iter()
+                        .map(|(p, n)| {
+                            let d2: f64 = p.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum();
+                            d2.sqrt() * gamma.powf(*n as f64)
+                        })
+                        .fold(f64::INFINITY, f64::min);
+                    let got = idx.best(&q, gamma).unwrap();
+                    assert!(
+                        (got.perf - want).abs() < 1e-12,
+                        "dims {dims}, gamma {gamma}: {} vs {want}",
+                        got.perf
+                    );
+                    let (p, n) = &records[got.neighbour.item as usize];
+                    assert_eq!(*n, got.len, "the record's own length");
+                    assert_eq!(&p[..], &got.neighbour.point[..dims]);
+                }
+            }
+            let rebuilt =
+                PerfIndex::rebuild(serde_roundtrip(&idx.all), |item| records[item as usize].1);
+            for _ in 0..50 {
+                let q: Vec<f64> = (0..dims).map(|_| rng.random_range(0.0..1.0)).collect();
+                assert_eq!(rebuilt.best(&q, gamma), idx.best(&q, gamma));
+                assert_eq!(
+                    rebuilt.nearest_of_length(&q, 3, 5),
+                    idx.nearest_of_length(&q, 3, 5)
+                );
+            }
+        }
+    }
+
+    fn serde_roundtrip(idx: &OutcomeIndex) -> OutcomeIndex {
+        let bytes = bincode::serde::encode_to_vec(idx, bincode::config::standard()).unwrap();
+        bincode::serde::decode_from_slice(&bytes, bincode::config::standard())
+            .unwrap()
+            .0
+    }
+
+    #[test]
+    fn an_empty_index_has_no_best_and_no_length() {
+        let idx = PerfIndex::new(2);
+        assert!(idx.best(&[0.5, 0.5], 1.2).is_none());
+        assert!(idx.nearest_of_length(&[0.5, 0.5], 0, 5).is_empty());
+        assert!(idx.nearest_of_length(&[0.5, 0.5], 4, 5).is_empty());
+    }
+}
