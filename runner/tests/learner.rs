@@ -44,17 +44,23 @@ fn spec(algorithm: &str, iterations: usize, seed: u64) -> RunSpec {
     }
 }
 
-#[test]
-fn the_inverse_model_returns_the_stored_action_nearest_in_perf() {
+/// An empty memory with the planar arm's bounds and gamma = 1.2.
+fn planar_memory() -> Memory {
     let setup = Setup::load(&setup_path("planar-arm")).unwrap();
     let world = setup.world();
-    let bounds = Space::ALL.map(|s| world.bounds(s));
-    let mut memory = Memory::new(bounds, 1.2);
-    let at = |x: f64, y: f64| {
-        let mut o = Outcomes::default();
-        o.set(Space::Omega0, Some(Outcome::new(&[x, y])));
-        o
-    };
+    Memory::new(Space::ALL.map(|s| world.bounds(s)), 1.2)
+}
+
+/// The outcomes of a step that touched (x, y).
+fn at(x: f64, y: f64) -> Outcomes {
+    let mut o = Outcomes::default();
+    o.set(Space::Omega0, Some(Outcome::new(&[x, y])));
+    o
+}
+
+#[test]
+fn the_inverse_model_returns_the_stored_action_nearest_in_perf() {
+    let mut memory = planar_memory();
     let a1 = Action::new(7, vec![0.1; 7]).unwrap();
     let a2 = Action::new(7, vec![0.2; 14]).unwrap();
     memory.add_episode(&a1, &[at(0.5, 0.5)]);
@@ -74,15 +80,7 @@ fn the_inverse_model_returns_the_stored_action_nearest_in_perf() {
 
 #[test]
 fn an_outcome_reached_again_no_shorter_is_not_stored_again() {
-    let setup = Setup::load(&setup_path("planar-arm")).unwrap();
-    let world = setup.world();
-    let bounds = Space::ALL.map(|s| world.bounds(s));
-    let mut memory = Memory::new(bounds, 1.2);
-    let at = |x: f64, y: f64| {
-        let mut o = Outcomes::default();
-        o.set(Space::Omega0, Some(Outcome::new(&[x, y])));
-        o
-    };
+    let mut memory = planar_memory();
     let a = |n: usize| Action::new(7, vec![0.1; 7 * n]).unwrap();
     memory.add_episode(&a(1), &[at(0.5, 0.5)]);
     assert_eq!(memory.reached(Space::Omega0), 1);
