@@ -1,6 +1,7 @@
 //! The table process's rules are the world's: fed the world's own joint trajectory, the
 //! kinematic table makes the world's steps (to rounding); and its reports cross the wire unchanged.
 
+use common::table::CancelRule;
 use common::wire::{self, JointSamples, Message, TableReport};
 use common::{Action, Setup};
 use physical::table_process::{KinematicTable, TableSource};
@@ -12,6 +13,7 @@ fn fed_the_worlds_trajectory_the_table_makes_the_worlds_steps() {
     let setup = Setup::load(&root.join("configs/setups/physical.toml")).unwrap();
     let world = setup.world().clone();
     let mut table = KinematicTable::new(world.clone()).unwrap();
+    let per_primitive = world.clone().with_cancel_rule(CancelRule::LaterPrimitives);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let (mut touches, mut episodes) = (0, 0);
     for episode in 1..=300u64 {
@@ -20,7 +22,9 @@ fn fed_the_worlds_trajectory_the_table_makes_the_worlds_steps() {
             .map(|_| rng.random_range(-1.0..=1.0))
             .collect();
         let action = Action::new(world.primitive_dim(), p).unwrap();
-        let (expected, traces) = world.execute_traced(&action, &mut rng).unwrap();
+        // The table reports each primitive as it ends: the world's steps before its episode
+        // rule (a whole-action cancel, applied by the driver once the action is over).
+        let (expected, traces) = per_primitive.execute_traced(&action, &mut rng).unwrap();
         table.reset(episode);
         let mut q = world.embodiment().start_state();
         for (i, (step, trace)) in expected.steps.iter().zip(&traces).enumerate() {
