@@ -1,6 +1,8 @@
-//! The paper's robust findings at a small scale, with fixed seeds (docs/design.md#the-papers-findings). Only what
-//! held for every seed tried: 10 of 10 runs of configs/experiments/paper-simulation.toml at 8,000
-//! iterations (see README, "What it shows").
+//! The paper's robust findings at a small scale, with fixed seeds
+//! (docs/design.md#the-papers-findings). Only what held for every seed tried: the error
+//! comparisons held for 10 of 10 runs of configs/experiments/paper-simulation.toml at 8,000
+//! iterations before issue 15, and still hold for the seeds here; the hierarchy's omega1 was
+//! checked on these two seeds (see README, "What it shows").
 
 use agents::{AlgorithmConfig, Testbench};
 use common::{Setup, Space};
@@ -71,5 +73,15 @@ fn sgim_pb_ends_lowest_and_random_actions_never_reach_the_complex_spaces() {
             error(&pb, None) < error(&random, None),
             "seed {seed}: SGIM-PB ends below RandomAction"
         );
+        // The hierarchy as the paper measures it (5.1.1): for omega1's goals, M's procedure
+        // search chooses (omega0, omega0) most (at 8,000 iterations omega3 and omega4 are not
+        // yet (omega1, omega2) on every seed: README, "What it shows").
+        let most = pb
+            .hierarchy
+            .iter()
+            .filter(|(s, _, _)| *s == Space::Omega1)
+            .max_by_key(|(_, _, c)| *c)
+            .map(|(_, p, _)| p.as_str());
+        assert_eq!(most, Some("omega0,omega0"), "seed {seed}: {:?}", pb.hierarchy);
     }
 }
