@@ -82,6 +82,11 @@ fn sgim_pb_ends_lowest_and_random_actions_never_reach_the_complex_spaces() {
             .filter(|(s, _, _)| *s == Space::Omega1)
             .max_by_key(|(_, _, c)| *c)
             .map(|(_, p, _)| p.as_str());
-        assert_eq!(most, Some("omega0,omega0"), "seed {seed}: {:?}", pb.hierarchy);
+        assert_eq!(
+            most,
+            Some("omega0,omega0"),
+            "seed {seed}: {:?}",
+            pb.hierarchy
+        );
     }
 }
