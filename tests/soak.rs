@@ -1,4 +1,5 @@
-//! A bounded soak of the fleet on loopback, run by hand (not in CI's tests):
+//! A bounded soak of the fleet on loopback: a short one in the suite (2 learners, 15 s), the full
+//! one run by hand:
 //!
 //!     cargo test --release --test soak -- --ignored --nocapture
 //!
@@ -37,7 +38,20 @@ fn soak_8_learners_6_teachers() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(120);
-    let dir = Scratch::new("soak");
+    soak("soak", 8, seconds);
+}
+
+/// The same soak, short enough for CI: a right and a left arm, both asking the live-transfer
+/// teacher too, for 15 seconds (three memory samples).
+#[test]
+fn a_short_soak_of_2_learners_and_6_teachers() {
+    soak("soak-short", 2, 15);
+}
+
+/// `learners` agents (right and left arms in turn, the first two of every four also asking the
+/// live-transfer teacher) and 6 teacher processes against one broker for `seconds`.
+fn soak(name: &str, learners: usize, seconds: u64) {
+    let dir = Scratch::new(name);
     let ep = endpoint(free_port());
     let mut procs: Vec<Proc> = vec![broker(&dir, &ep)];
     let right = "configs/setups/simulation.toml";
@@ -96,7 +110,7 @@ fn soak_8_learners_6_teachers() {
     let s = session(&ep);
     wait_registry(&s, |l| l.len() == 16, READY);
     let mut agents = Vec::new();
-    for i in 0..8 {
+    for i in 0..learners {
         let name = format!("learner{i}");
         let setup = if i % 2 == 0 { right } else { left };
         let out = dir.path(&name);
