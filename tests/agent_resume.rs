@@ -52,8 +52,8 @@ fn agent_args(name: &str, out: &str, ep: &str) -> Vec<String> {
         "10",
         "--checkpoint-every",
         &every,
-        "--demo-timeout-ms",
-        "20000",
+        PATIENT_AGENT[0],
+        PATIENT_AGENT[1],
         "--dataset-timeout-ms",
         "20000",
         "--no-record",
@@ -96,24 +96,7 @@ fn a_killed_agent_resumed_ends_as_an_uninterrupted_one_and_its_dataset_is_whole(
     let started = Instant::now();
     let dir = Scratch::new("agent-resume");
     let ep = endpoint(free_port());
-    let mut b = {
-        // As support::fleet::broker, with a forward timeout that a loaded machine never reaches.
-        let mut b = Proc::start(
-            "broker",
-            &dir.0,
-            &[
-                "broker",
-                "--listen",
-                &ep,
-                "--out",
-                &dir.path("broker"),
-                "--forward-timeout-ms",
-                "15000",
-            ],
-        );
-        b.wait_ready(READY);
-        b
-    };
+    let mut b = broker_with(&dir, &ep, &PATIENT_BROKER);
     let _t = teacher(&dir, &ep, "teachers", &[]);
     let s = session(&ep);
     wait_registry(&s, |l| l.len() == 8, READY);

@@ -334,7 +334,7 @@ fn a_new_kind_of_teacher_process_joins_the_fleet() {
     use common::wire::{DemoBody, DemoReply, TeacherAnnouncement};
     let dir = Scratch::new("fleet-extra");
     let ep = endpoint(free_port());
-    let _b = broker(&dir, &ep);
+    let _b = broker_with(&dir, &ep, &PATIENT_BROKER);
     let s = session(&ep);
     let reply = |q: &zenoh::query::Query, m: &Message| {
         q.reply(q.key_expr().clone(), wire::encode(m).unwrap())
@@ -409,6 +409,8 @@ fn a_new_kind_of_teacher_process_joins_the_fleet() {
             "--no-record",
             "--extra-teacher",
             "MyTeacher:procedure:omega1",
+            PATIENT_AGENT[0],
+            PATIENT_AGENT[1],
         ],
     );
     a.wait_ready(READY);

@@ -71,6 +71,8 @@ fn strangers_are_refused_and_members_keep_to_their_part() {
             &creds,
             "--members",
             &members,
+            PATIENT_BROKER[0],
+            PATIENT_BROKER[1],
         ],
     );
     b.wait_ready(READY);
@@ -168,6 +170,8 @@ fn strangers_are_refused_and_members_keep_to_their_part() {
             &creds,
             "--user",
             "left",
+            PATIENT_AGENT[0],
+            PATIENT_AGENT[1],
         ],
     );
     a.wait_ready(READY);

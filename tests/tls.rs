@@ -205,6 +205,8 @@ fn a_fleet_over_tls_learns_and_strangers_are_refused() {
             &creds,
             "--members",
             &members,
+            PATIENT_BROKER[0],
+            PATIENT_BROKER[1],
         ],
         LINK_LOG,
     );
@@ -290,6 +292,8 @@ fn a_fleet_over_tls_learns_and_strangers_are_refused() {
         "--no-record",
         "--user",
         "left",
+        PATIENT_AGENT[0],
+        PATIENT_AGENT[1],
     ];
     agent_args.extend_from_slice(&over_tls);
     let out = dir.path("left");

@@ -73,12 +73,26 @@ pub fn wait_iterations(p: &mut Proc, n: usize) {
     }
 }
 
+/// Timeouts that a loaded machine never reaches, for the tests that require every
+/// demonstration request answered: they guard access control, links or routing, not latency.
+/// The defaults (the broker forwards for 150 ms, the agent waits 200 ms) are what a fleet runs
+/// with; on CI's two cores, with debug builds of broker, teacher and agent beside other tests,
+/// one request of tests/security.rs once waited longer and counted as a teacher failure.
+/// The broker's must stay below the agent's, so that a teacher's silence reaches the agent as
+/// the broker's error rather than as its own timeout.
+pub const PATIENT_BROKER: [&str; 2] = ["--forward-timeout-ms", "15000"];
+pub const PATIENT_AGENT: [&str; 2] = ["--demo-timeout-ms", "20000"];
+
 pub fn broker(dir: &Scratch, ep: &str) -> Proc {
-    let mut b = Proc::start(
-        "broker",
-        &dir.0,
-        &["broker", "--listen", ep, "--out", &dir.path("broker")],
-    );
+    broker_with(dir, ep, &[])
+}
+
+/// [`broker`] with more arguments (say [`PATIENT_BROKER`]).
+pub fn broker_with(dir: &Scratch, ep: &str, extra: &[&str]) -> Proc {
+    let out = dir.path("broker");
+    let mut args = vec!["broker", "--listen", ep, "--out", &out];
+    args.extend_from_slice(extra);
+    let mut b = Proc::start("broker", &dir.0, &args);
     b.wait_ready(READY);
     b
 }
