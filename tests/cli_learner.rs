@@ -55,9 +55,8 @@ fn a_run_writes_its_files_and_a_seed_fixes_them() {
     assert!(
         read(&format!("{a}/evaluation.csv")).starts_with("algorithm,run,iteration,space,error\n")
     );
-    assert!(
-        read(&format!("{a}/choices.csv")).starts_with("algorithm,run,iteration,space,strategy\n")
-    );
+    assert!(read(&format!("{a}/choices.csv"))
+        .starts_with("algorithm,run,iteration,space,strategy,unanswered\n"));
     assert!(read(&format!("{a}/hierarchy.csv"))
         .starts_with("algorithm,run,space,procedure_space,count\n"));
     assert!(read(&format!("{a}/routes.csv")).starts_with("algorithm,run,space,route,count\n"));
@@ -79,6 +78,8 @@ fn a_run_writes_its_files_and_a_seed_fixes_them() {
         "final_error",
         "transferred_procedures",
         "teacher_requests",
+        "teacher_refusals",
+        "teacher_failures",
     ] {
         assert!(summary.get(k).is_some(), "summary.json has {k}");
     }

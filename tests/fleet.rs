@@ -160,6 +160,7 @@ fn a_teacher_started_during_a_run_is_found_and_used() {
     let answered = |n: &str| {
         summary["teacher_requests"][n].as_u64().unwrap_or(0)
             - summary["teacher_failures"][n].as_u64().unwrap_or(0)
+            - summary["teacher_refusals"][n].as_u64().unwrap_or(0)
     };
     assert!(
         answered("ProceduralTeacher1") + answered("ProceduralTeacher3") > 0,

@@ -31,6 +31,20 @@ pub enum ChoiceMode {
     Random,
 }
 
+/// Where a learner may ask its teachers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TeacherOffer {
+    /// In every outcome space: the learner does not know the teachers' domains and learns from
+    /// its interest map which teacher pays for which space (paper, sections 2.4 and 5.4); a
+    /// teacher asked outside its domain refuses (docs/learner.md, "Teachers outside their
+    /// domain").
+    #[default]
+    EverySpace,
+    /// Each teacher only in its own domain (the learner is told the domains; before issue 15).
+    OwnDomain,
+}
+
 /// Strategy costs K(sigma).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -135,6 +149,9 @@ pub struct AlgorithmConfig {
     /// own).
     #[serde(default)]
     pub teacher_costs: std::collections::BTreeMap<String, f64>,
+    /// Where its mimicry strategies are offered (every space by default).
+    #[serde(default)]
+    pub teacher_offer: TeacherOffer,
     #[serde(default)]
     pub params: LearnerParams,
 }

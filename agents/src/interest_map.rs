@@ -69,6 +69,11 @@ impl Region {
         self.recent[strategy].mean()
     }
 
+    /// How many values a strategy's interest here is the mean of (at most the window).
+    pub fn samples(&self, strategy: usize) -> usize {
+        self.recent[strategy].values.len()
+    }
+
     pub fn len(&self) -> usize {
         self.points.len()
     }

@@ -38,6 +38,8 @@ pub struct EpisodeReport {
     /// back to autonomous action exploration).
     pub strategy: usize,
     pub teacher_failed: Option<String>,
+    /// `teacher_failed` refused: the goal was outside its domain.
+    pub teacher_refused: bool,
     pub action: Action,
     pub procedure: Option<Procedure>,
     /// One step per primitive; no steps when the driver cancelled the action.
@@ -292,9 +294,14 @@ impl Learner {
                 action,
                 procedure,
                 teacher_failed,
+                teacher_refused,
             },
             used,
         ) = self.attempt(space, &goal, strategy)?;
+        if teacher_refused {
+            // The refusal is the teacher's episode: zero progress at its cost, for the goal.
+            self.map.add(space, &goal_n[..space.dims()], strategy, 0.0);
+        }
         let (episode, driver_failed) = match self.run_action(&action)? {
             Ok(ep) => (ep, None),
             // The robot cancelled this action: it reached nothing, which is learnt like a
@@ -308,6 +315,7 @@ impl Learner {
             goal,
             strategy: used.unwrap_or(strategy),
             teacher_failed,
+            teacher_refused,
             action,
             procedure,
             episode,

@@ -22,7 +22,24 @@ pub struct ChoiceRow {
     pub run: usize,
     pub iteration: usize,
     pub space: String,
+    /// The strategy whose episode it was.
     pub strategy: String,
+    /// The teacher the learner chose that gave no demonstration (empty when none; the episode
+    /// then explored alone, as `strategy` says). Files from before issue 15 have no such column.
+    pub unanswered: String,
+}
+
+impl ChoiceRow {
+    /// The teacher the learner chose for this episode, answered or not: an imitation choice.
+    pub fn teacher(&self) -> Option<&str> {
+        if !self.unanswered.is_empty() {
+            Some(&self.unanswered)
+        } else if self.strategy.starts_with("autonomous_") {
+            None
+        } else {
+            Some(&self.strategy)
+        }
+    }
 }
 
 /// One row of hierarchy.csv or routes.csv. hierarchy.csv: how many testbench goals of a space
@@ -109,6 +126,11 @@ type Rows = Vec<(usize, Vec<String>)>;
 /// The rows of `name` under `dir` (each split into fields), after its header; `None` when the
 /// file is absent.
 fn rows(dir: &Path, name: &str, header: &str) -> Result<Option<Rows>, ReportError> {
+    rows_of(dir, name, &[header])
+}
+
+/// [`rows`] of a file that may have any of `headers` (a file's older layouts).
+fn rows_of(dir: &Path, name: &str, headers: &[&str]) -> Result<Option<Rows>, ReportError> {
     let file = dir.join(name);
     if !file.exists() {
         return Ok(None);
@@ -119,13 +141,13 @@ fn rows(dir: &Path, name: &str, header: &str) -> Result<Option<Rows>, ReportErro
     })?;
     let mut lines = text.lines();
     let first = lines.next().unwrap_or_default();
-    if first.trim() != header {
+    let Some(header) = headers.iter().find(|h| first.trim() == **h) else {
         return Err(ReportError::Csv {
             file,
             line: 1,
-            message: format!("header is `{first}`, expected `{header}`"),
+            message: format!("header is `{first}`, expected `{}`", headers.join("` or `")),
         });
-    }
+    };
     let n = header.split(',').count();
     let mut out = Vec::new();
     for (i, l) in lines.enumerate() {
@@ -194,19 +216,27 @@ impl Data {
         })?;
         let execution = errors(dir, "execution.csv")?.unwrap_or_default();
         let file = dir.join("choices.csv");
-        let choices = rows(dir, "choices.csv", "algorithm,run,iteration,space,strategy")?
-            .unwrap_or_default()
-            .into_iter()
-            .map(|(line, f)| {
-                Ok(ChoiceRow {
-                    algorithm: f[0].clone(),
-                    run: parse(&file, line, "run", &f[1])?,
-                    iteration: parse(&file, line, "iteration", &f[2])?,
-                    space: f[3].clone(),
-                    strategy: f[4].clone(),
-                })
+        let choices = rows_of(
+            dir,
+            "choices.csv",
+            &[
+                "algorithm,run,iteration,space,strategy,unanswered",
+                "algorithm,run,iteration,space,strategy",
+            ],
+        )?
+        .unwrap_or_default()
+        .into_iter()
+        .map(|(line, f)| {
+            Ok(ChoiceRow {
+                algorithm: f[0].clone(),
+                run: parse(&file, line, "run", &f[1])?,
+                iteration: parse(&file, line, "iteration", &f[2])?,
+                space: f[3].clone(),
+                strategy: f[4].clone(),
+                unanswered: f.get(5).cloned().unwrap_or_default(),
             })
-            .collect::<Result<Vec<_>, ReportError>>()?;
+        })
+        .collect::<Result<Vec<_>, ReportError>>()?;
         let hierarchy = route_rows(dir, "hierarchy.csv", "procedure_space")?;
         let routes = route_rows(dir, "routes.csv", "route")?;
         let file = dir.join("action_sizes.csv");

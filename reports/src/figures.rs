@@ -960,6 +960,7 @@ mod tests {
                 iteration: i,
                 space: if i % 4 == 0 { "omega1" } else { "omega0" }.into(),
                 strategy: "s".into(),
+                unanswered: String::new(),
             })
             .collect();
         let refs: Vec<&ChoiceRow> = rows.iter().collect();

@@ -12,7 +12,7 @@
 //! - [`figures`]: evaluation over iterations (all goals and per space, coverage and execution),
 //!   strategy and task choices over time, histograms of (space, strategy) choices, the discovered
 //!   hierarchy with the ground truth marked, action sizes per space;
-//! - this module: the tables of final errors and tests, and the page.
+//! - this module: the tables of final errors, tests and teacher shares, and the page.
 
 pub mod data;
 pub mod error;
@@ -37,6 +37,61 @@ pub struct FinalError {
     pub std: f64,
     /// One value per run: the error at the run's last evaluation.
     pub values: Vec<f64>,
+}
+
+/// How often an algorithm's learners chose one teacher for the goals of one space, among all
+/// their imitation choices there (answered or not): the paper's "teacher most requested" per
+/// space (sections 5.3.1 and 5.4), summed over runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TeacherShare {
+    pub algorithm: String,
+    pub space: String,
+    pub teacher: String,
+    /// Episodes that chose this teacher for this space.
+    pub choices: usize,
+    /// `choices` over every imitation choice of the algorithm for this space.
+    pub share: f64,
+    /// Of `choices`, those the teacher gave no demonstration for.
+    pub unanswered: usize,
+}
+
+/// The teacher shares of every algorithm that imitates, in the order of the algorithms, then
+/// of the spaces, then of the teachers' names.
+pub fn teacher_shares(data: &Data) -> Vec<TeacherShare> {
+    let mut counts: BTreeMap<(usize, usize, &str), (usize, usize)> = BTreeMap::new();
+    let pos = |v: &[String], x: &str| v.iter().position(|y| y == x).unwrap_or(v.len());
+    for c in &data.choices {
+        if let Some(t) = c.teacher() {
+            let key = (
+                pos(&data.algorithms, &c.algorithm),
+                pos(&data.spaces, &c.space),
+                t,
+            );
+            let e = counts.entry(key).or_default();
+            e.0 += 1;
+            e.1 += usize::from(!c.unanswered.is_empty());
+        }
+    }
+    let mut totals: BTreeMap<(usize, usize), usize> = BTreeMap::new();
+    for ((a, s, _), (n, _)) in &counts {
+        *totals.entry((*a, *s)).or_default() += n;
+    }
+    let name =
+        |v: &[String], i: usize, fallback: &str| v.get(i).cloned().unwrap_or(fallback.into());
+    counts
+        .iter()
+        .map(|(&(a, s, t), &(n, unanswered))| {
+            let first = data.choices.iter().find(|c| c.teacher() == Some(t));
+            TeacherShare {
+                algorithm: name(&data.algorithms, a, first.map_or("", |c| &c.algorithm)),
+                space: name(&data.spaces, s, first.map_or("", |c| &c.space)),
+                teacher: t.to_string(),
+                choices: n,
+                share: n as f64 / totals[&(a, s)] as f64,
+                unanswered,
+            }
+        })
+        .collect()
 }
 
 /// A Mann-Whitney U test of two algorithms' final errors in one space.
@@ -243,6 +298,16 @@ pub fn write(dir: &Path, out: &Path) -> Result<Report, ReportError> {
         );
     }
     write_file(out.join("mann_whitney.csv"), &csv)?;
+    let shares = teacher_shares(&data);
+    let mut csv = String::from("algorithm,space,teacher,choices,share,unanswered\n");
+    for t in &shares {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{}",
+            t.algorithm, t.space, t.teacher, t.choices, t.share, t.unanswered
+        );
+    }
+    write_file(out.join("teacher_shares.csv"), &csv)?;
     let html = page(
         dir,
         &data,
@@ -250,6 +315,7 @@ pub fn write(dir: &Path, out: &Path) -> Result<Report, ReportError> {
         &finals,
         &exec_finals,
         &tests,
+        &shares,
         &left_out,
     );
     write_file(out.join("index.html"), &html)?;
@@ -304,6 +370,64 @@ fn finals_table(html: &mut String, finals: &[FinalError], data: &Data) {
     html.push_str("</table>\n");
 }
 
+/// Per algorithm, the share of each teacher among the imitation choices of each space.
+fn shares_table(h: &mut String, shares: &[TeacherShare]) {
+    h.push_str("<h2>Teachers chosen</h2>\n<p>For the goals of each outcome space, the share of each teacher among the imitation choices, over every run (the paper's sections 5.3.1 and 5.4: the teacher most requested for a space should be its expert). A choice counts whether the teacher answered or not; in parentheses, the part of them it gave no demonstration for (it refuses a goal outside its domain; a fleet teacher may also fail). <b>Bold</b>: the most chosen teacher of the space. Also in <a href=\"teacher_shares.csv\">teacher_shares.csv</a>.</p>\n");
+    let mut algorithms: Vec<&str> = Vec::new();
+    for t in shares {
+        if !algorithms.contains(&t.algorithm.as_str()) {
+            algorithms.push(&t.algorithm);
+        }
+    }
+    for a in algorithms {
+        let of: Vec<&TeacherShare> = shares.iter().filter(|t| t.algorithm == a).collect();
+        let mut spaces: Vec<&str> = Vec::new();
+        let mut teachers: Vec<&str> = Vec::new();
+        for t in &of {
+            if !spaces.contains(&t.space.as_str()) {
+                spaces.push(&t.space);
+            }
+            if !teachers.contains(&t.teacher.as_str()) {
+                teachers.push(&t.teacher);
+            }
+        }
+        teachers.sort_unstable();
+        let _ = write!(h, "<h3>{}</h3>\n<table><tr><th>teacher</th>", escape(a));
+        for s in &spaces {
+            let _ = write!(h, "<th>{}</th>", escape(s));
+        }
+        h.push_str("</tr>\n");
+        for teacher in &teachers {
+            let _ = write!(h, "<tr><td>{}</td>", escape(teacher));
+            for s in &spaces {
+                let best = of
+                    .iter()
+                    .filter(|t| t.space == *s)
+                    .map(|t| t.choices)
+                    .max()
+                    .unwrap_or(0);
+                match of.iter().find(|t| t.space == *s && t.teacher == *teacher) {
+                    Some(t) => {
+                        let cell = format!(
+                            "{:.0} % ({:.0} %)",
+                            100.0 * t.share,
+                            100.0 * t.unanswered as f64 / t.choices as f64
+                        );
+                        if t.choices == best {
+                            let _ = write!(h, "<td><b>{cell}</b></td>");
+                        } else {
+                            let _ = write!(h, "<td>{cell}</td>");
+                        }
+                    }
+                    None => h.push_str("<td></td>"),
+                }
+            }
+            h.push_str("</tr>\n");
+        }
+        h.push_str("</table>\n");
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn page(
     dir: &Path,
@@ -312,6 +436,7 @@ fn page(
     finals: &[FinalError],
     exec_finals: &[FinalError],
     tests: &[Comparison],
+    shares: &[TeacherShare],
     left_out: &[String],
 ) -> String {
     let mut h = String::new();
@@ -379,6 +504,9 @@ th {{ background: #f4f4f4; }} td:first-child {{ text-align: left; }}
         }
         h.push_str("</table>\n");
     }
+    if !shares.is_empty() {
+        shares_table(&mut h, shares);
+    }
     h.push_str("<h2>Figures</h2>\n");
     for f in figures {
         let _ = writeln!(
@@ -398,4 +526,70 @@ th {{ background: #f4f4f4; }} td:first-child {{ text-align: left; }}
     }
     h.push_str("</body></html>\n");
     h
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn folder(name: &str, choices: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("sgim-reports-{name}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            dir.join("evaluation.csv"),
+            "algorithm,run,iteration,space,error\nA,0,0,all,1\nA,0,0,omega1,1\nA,0,0,omega3,1\n",
+        )
+        .unwrap();
+        std::fs::write(dir.join("choices.csv"), choices).unwrap();
+        dir
+    }
+
+    #[test]
+    fn teacher_shares_count_answered_and_refused_choices_per_space() {
+        let dir = folder(
+            "shares",
+            "algorithm,run,iteration,space,strategy,unanswered\n\
+             A,0,1,omega1,T1,\n\
+             A,0,2,omega1,T1,\n\
+             A,0,3,omega1,autonomous_action,T3\n\
+             A,0,4,omega1,autonomous_action,\n\
+             A,1,1,omega3,T3,\n\
+             A,1,2,omega3,autonomous_procedure,\n",
+        );
+        let shares = teacher_shares(&Data::read(&dir).unwrap());
+        let got: Vec<(&str, &str, usize, usize)> = shares
+            .iter()
+            .map(|t| {
+                (
+                    t.space.as_str(),
+                    t.teacher.as_str(),
+                    t.choices,
+                    t.unanswered,
+                )
+            })
+            .collect();
+        assert_eq!(
+            got,
+            [
+                ("omega1", "T1", 2, 0),
+                ("omega1", "T3", 1, 1),
+                ("omega3", "T3", 1, 0)
+            ]
+        );
+        assert!((shares[0].share - 2.0 / 3.0).abs() < 1e-12);
+        assert_eq!(shares[2].share, 1.0);
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn choices_from_before_the_unanswered_column_still_read() {
+        let dir = folder(
+            "old-choices",
+            "algorithm,run,iteration,space,strategy\nA,0,1,omega1,T1\n",
+        );
+        let shares = teacher_shares(&Data::read(&dir).unwrap());
+        assert_eq!(shares.len(), 1);
+        assert_eq!((shares[0].choices, shares[0].unanswered), (1, 0));
+        std::fs::remove_dir_all(dir).unwrap();
+    }
 }

@@ -31,8 +31,9 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 /// Bumped whenever the payload's layout, or what the learner makes of it, changes (2: the run's
-/// `evaluate_at`, and a memory that stores no duplicate record, issue 15).
-pub const FORMAT_VERSION: u32 = 2;
+/// `evaluate_at`, and a memory that stores no duplicate record; 3: teacher refusals in the
+/// learner's counters and the unanswered teacher in choices, issue 15).
+pub const FORMAT_VERSION: u32 = 3;
 /// The checkpoint's name in a run's folder.
 pub const FILE_NAME: &str = "checkpoint.bin";
 const MAGIC: [u8; 8] = *b"SGIMCKPT";
@@ -308,7 +309,7 @@ struct PayloadRef<'a> {
     learner: LearnerStateRef<'a>,
     evaluations: Vec<(usize, ErrorsRef<'a>)>,
     executions: Vec<(usize, ErrorsRef<'a>)>,
-    choices: &'a [(usize, Space, String)],
+    choices: &'a [crate::context::ChoiceRow],
     eval_rng: RngState,
 }
 
@@ -321,7 +322,7 @@ struct Payload {
     learner: LearnerState,
     evaluations: Vec<(usize, ErrorsRepr)>,
     executions: Vec<(usize, ErrorsRepr)>,
-    choices: Vec<(usize, Space, String)>,
+    choices: Vec<crate::context::ChoiceRow>,
     eval_rng: RngState,
 }
 

@@ -34,12 +34,17 @@ pub struct RunSpec {
     pub execution_sample: usize,
 }
 
+/// One row of choices.csv: the iteration, the goal's space, the strategy whose episode it was,
+/// and the teacher the learner chose that gave no demonstration ("" when none: see
+/// docs/records.md, choices.csv).
+pub type ChoiceRow = (usize, Space, String, String);
+
 /// The rows a run accumulates besides its learner (its evaluations, executions and choices), and
 /// the evaluation's own generator: what a checkpoint keeps of the run itself.
 pub struct RunRows {
     pub(crate) evaluations: Vec<(usize, MeanErrors)>,
     pub(crate) executions: Vec<(usize, MeanErrors)>,
-    pub(crate) choices: Vec<(usize, Space, String)>,
+    pub(crate) choices: Vec<ChoiceRow>,
     /// Evaluating draws from this generator, never the learner's: evaluating changes no run.
     pub(crate) eval_rng: common::Rng,
 }

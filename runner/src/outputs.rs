@@ -22,8 +22,7 @@ pub struct RunOutput {
     pub evaluations: Vec<(usize, MeanErrors)>,
     /// (iteration, execution errors)
     pub executions: Vec<(usize, MeanErrors)>,
-    /// (iteration, goal space, strategy name)
-    pub choices: Vec<(usize, Space, String)>,
+    pub choices: Vec<crate::context::ChoiceRow>,
     /// (space, procedural space M's procedure search chooses or `none`, goals)
     pub hierarchy: Vec<(Space, String, usize)>,
     /// (space, route label: `action` or a procedural space, goals)
@@ -33,6 +32,7 @@ pub struct RunOutput {
     pub procedures: Vec<ProcedureRecord>,
     pub transferred_procedures: usize,
     pub teacher_requests: Vec<(String, usize)>,
+    pub teacher_refusals: Vec<(String, usize)>,
     pub teacher_failures: Vec<(String, usize)>,
     pub wall_seconds: f64,
 }
@@ -50,15 +50,19 @@ fn errors_rows(out: &mut String, r: &RunOutput, rows: &[(usize, MeanErrors)]) {
 pub fn csv_files(runs: &[RunOutput]) -> Vec<(&'static str, String)> {
     let mut evaluation = String::from("algorithm,run,iteration,space,error\n");
     let mut execution = evaluation.clone();
-    let mut choices = String::from("algorithm,run,iteration,space,strategy\n");
+    let mut choices = String::from("algorithm,run,iteration,space,strategy,unanswered\n");
     let mut hierarchy = String::from("algorithm,run,space,procedure_space,count\n");
     let mut routes = String::from("algorithm,run,space,route,count\n");
     let mut sizes = String::from("algorithm,run,space,size,count\n");
     for r in runs {
         errors_rows(&mut evaluation, r, &r.evaluations);
         errors_rows(&mut execution, r, &r.executions);
-        for (it, s, st) in &r.choices {
-            let _ = writeln!(choices, "{},{},{},{},{}", r.algorithm, r.run, it, s, st);
+        for (it, s, st, unanswered) in &r.choices {
+            let _ = writeln!(
+                choices,
+                "{},{},{},{},{},{}",
+                r.algorithm, r.run, it, s, st, unanswered
+            );
         }
         for (file, rows) in [(&mut hierarchy, &r.hierarchy), (&mut routes, &r.routes)] {
             for (s, route, c) in rows {
@@ -108,6 +112,7 @@ pub fn summary(r: &RunOutput) -> Value {
         "transferred_procedures": r.transferred_procedures,
         "procedures": r.procedures.len(),
         "teacher_requests": counts_json(&r.teacher_requests),
+        "teacher_refusals": counts_json(&r.teacher_refusals),
         "teacher_failures": counts_json(&r.teacher_failures),
     })
 }

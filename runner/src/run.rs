@@ -310,6 +310,7 @@ impl<'a> Run<'a> {
                     report.iteration,
                     report.space,
                     learner.strategies()[report.strategy].name.clone(),
+                    report.teacher_failed.clone().unwrap_or_default(),
                 ));
                 if let Some(r) = recorder.as_deref_mut() {
                     r.episode(&report);
@@ -396,6 +397,7 @@ impl<'a> Run<'a> {
             procedures: learner.memory().procedures().to_vec(),
             transferred_procedures: learner_stats.transferred_procedures,
             teacher_requests: learner_stats.teacher_requests.into_iter().collect(),
+            teacher_refusals: learner_stats.teacher_refusals.into_iter().collect(),
             teacher_failures: learner_stats.teacher_failures.into_iter().collect(),
             wall_seconds: start.elapsed().as_secs_f64(),
         };

@@ -220,3 +220,127 @@ fn a_learner_names_a_missing_teacher() {
     .to_string();
     assert!(e.contains("ActionTeacher0"), "{e}");
 }
+
+/// Every teacher is offered in every space (paper, 2.4 and 5.4): asked outside its domain, a
+/// teacher refuses; the refusal is counted, named in the choices, and learnt as one interest
+/// value of zero for the teacher (the episode itself explores alone). With `teacher_offer =
+/// "own_domain"` no teacher is asked outside its domain.
+#[test]
+fn teachers_are_offered_in_every_space_and_refuse_outside_their_domain() {
+    let ctx = context("simulation");
+    let domains: HashMap<String, Vec<Space>> = ctx
+        .teachers
+        .iter()
+        .map(|t| (t.info().name.clone(), t.info().domains.clone()))
+        .collect();
+    let out = Run::new(ctx, &spec("SGIM-PB", 1500, 3))
+        .execute()
+        .unwrap()
+        .output;
+    let mut refused = 0;
+    let mut answered = 0;
+    for (it, space, strategy, unanswered) in &out.choices {
+        if !unanswered.is_empty() {
+            refused += 1;
+            assert!(
+                !domains[unanswered].contains(space),
+                "{it}: {unanswered} refused {space}"
+            );
+            assert_eq!(
+                strategy, "autonomous_action",
+                "{it}: the episode explored alone"
+            );
+        } else if let Some(d) = domains.get(strategy) {
+            answered += 1;
+            assert!(d.contains(space), "{it}: {strategy} answered for {space}");
+        }
+    }
+    assert!(
+        refused > 0 && answered > 0,
+        "{refused} refused, {answered} answered"
+    );
+    let counted: usize = out.teacher_refusals.iter().map(|r| r.1).sum();
+    assert_eq!(counted, refused);
+    assert!(
+        out.teacher_failures.is_empty(),
+        "{:?}",
+        out.teacher_failures
+    );
+
+    let mut own = spec("SGIM-PB", 1500, 3);
+    own.algorithm.teacher_offer = agents::algorithm::TeacherOffer::OwnDomain;
+    let out = Run::new(ctx, &own).execute().unwrap().output;
+    assert!(out.teacher_refusals.is_empty());
+    assert!(out.choices.iter().all(|c| c.3.is_empty()));
+    assert!(out.choices.iter().any(|c| domains.contains_key(&c.2)));
+}
+
+/// A refusal is the refusing teacher's lesson: its strategy gets one interest value (of zero)
+/// in the goal's space, the only one the episode gives it (the episode explores alone and
+/// credits autonomous action exploration).
+#[test]
+fn a_refusal_adds_one_value_of_zero_for_the_teacher() {
+    let ctx = context("simulation");
+    let world = ctx.setup.world();
+    let mut learner = Learner::new(
+        world.clone(),
+        AlgorithmConfig::shipped("SGIM-PB").unwrap(),
+        &ctx.teachers,
+        None,
+        3,
+    )
+    .unwrap();
+    // Per space: regions, and each strategy's interest values over them.
+    let counts = |l: &Learner| -> Vec<(usize, Vec<usize>)> {
+        world
+            .spaces()
+            .iter()
+            .map(|&sp| {
+                let regions = l.interest_map().regions(sp);
+                let per = (0..l.strategies().len())
+                    .map(|s| regions.iter().map(|r| r.samples(s)).sum())
+                    .collect();
+                (regions.len(), per)
+            })
+            .collect()
+    };
+    let (mut added, mut refusals) = (0, 0);
+    for _ in 0..2000 {
+        let before = counts(&learner);
+        let r = learner.step().unwrap().unwrap();
+        let after = counts(&learner);
+        // A split rebuilds its regions' values from their points: no count to compare.
+        if !r.teacher_refused || before.iter().zip(&after).any(|(b, a)| b.0 != a.0) {
+            continue;
+        }
+        refusals += 1;
+        let name = r.teacher_failed.as_deref().unwrap();
+        let t = learner
+            .strategies()
+            .iter()
+            .position(|s| s.name == name)
+            .unwrap();
+        for (i, &sp) in world.spaces().iter().enumerate() {
+            let (b, a) = (before[i].1[t], after[i].1[t]);
+            if sp != r.space {
+                assert_eq!(
+                    a, b,
+                    "iteration {}: {name} got a value in {sp}",
+                    r.iteration
+                );
+            } else if a == b + 1 {
+                added += 1;
+            } else {
+                // Only a full window (its oldest value dropped) keeps the count.
+                assert_eq!(a, b, "iteration {}: {name} in {sp}", r.iteration);
+                assert!(
+                    b >= learner.config().params.window,
+                    "iteration {}",
+                    r.iteration
+                );
+            }
+        }
+    }
+    assert!(refusals > 0, "no refusal in 2,000 iterations");
+    assert!(added > 0, "no refusal added a value ({refusals} refusals)");
+}

@@ -230,9 +230,12 @@ fn a_recorded_run_reads_back_with_its_schemas_and_counts() {
         .iter()
         .filter(|(_, e)| e["teacher"].is_string())
         .count();
+    let refused: usize = out.teacher_refusals.iter().map(|r| r.1).sum();
+    assert!(out.teacher_failures.is_empty());
     assert_eq!(
-        mimicked, requests,
-        "no request failed here: one per mimicry episode"
+        mimicked + refused,
+        requests,
+        "no request failed here: one per mimicry episode, besides the refused ones"
     );
     // 3D: iterations 0, 100 and 200 are replayed.
     assert_eq!(summary.traced_episodes, 3);

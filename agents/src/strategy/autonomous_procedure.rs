@@ -15,6 +15,7 @@ pub fn attempt(x: &mut Explorer<'_>, space: Space, goal: &[f64]) -> Result<Attem
         action,
         procedure: Some(procedure),
         teacher_failed: None,
+        teacher_refused: false,
     })
 }
 

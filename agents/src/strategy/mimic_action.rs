@@ -7,10 +7,7 @@ use common::teacher::TeacherError;
 use common::{Action, Space};
 
 pub fn attempt(x: &mut Explorer<'_>, space: Space, goal: &[f64]) -> Result<Attempt, LearnerError> {
-    match x.ask_teacher(space, goal) {
-        Some(demo) => x.imitate(demo),
-        None => x.fall_back(space, goal),
-    }
+    x.mimic(space, goal)
 }
 
 /// A demonstrated action, made this learner's by noise; refused when its primitives are not

@@ -8,10 +8,7 @@ use common::teacher::Procedure;
 use common::Space;
 
 pub fn attempt(x: &mut Explorer<'_>, space: Space, goal: &[f64]) -> Result<Attempt, LearnerError> {
-    match x.ask_teacher(space, goal) {
-        Some(demo) => x.imitate(demo),
-        None => x.fall_back(space, goal),
-    }
+    x.mimic(space, goal)
 }
 
 /// A demonstrated procedure, its subgoals made this learner's by noise, carried out.
@@ -23,5 +20,6 @@ pub(super) fn imitate(x: &mut Explorer<'_>, procedure: &Procedure) -> Attempt {
         action,
         procedure: Some(noisy),
         teacher_failed: None,
+        teacher_refused: false,
     }
 }

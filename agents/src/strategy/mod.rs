@@ -19,12 +19,12 @@ pub mod mimic_action;
 pub mod mimic_procedure;
 pub mod perturbation;
 
-use crate::algorithm::{AlgorithmConfig, Autonomous, LearnerParams};
+use crate::algorithm::{AlgorithmConfig, Autonomous, LearnerParams, TeacherOffer};
 use crate::error::{LearnerError, StrategyError};
 use crate::inverse_model::inverse;
 use crate::memory::Memory;
 use crate::stats::LearnerStats;
-use common::teacher::{Demo, Procedure, Teacher, TeacherKind};
+use common::teacher::{Demo, Procedure, Teacher, TeacherError, TeacherKind};
 use common::{Action, Space, World};
 use rand::Rng;
 use std::sync::Arc;
@@ -35,9 +35,15 @@ pub struct Attempt {
     pub action: Action,
     /// The procedure the action was carried out from, if it was.
     pub procedure: Option<Procedure>,
-    /// The teacher whose request failed, when a mimicry strategy fell back to autonomous action
-    /// exploration (a failed request earns the teacher no interest).
+    /// The teacher whose request got no demonstration, when a mimicry strategy fell back to
+    /// autonomous action exploration: what the fallback's episode teaches goes to autonomous
+    /// action exploration, never to the teacher.
     pub teacher_failed: Option<String>,
+    /// The teacher refused the request, the goal being outside its domain (docs/learner.md,
+    /// "Teachers outside their domain"): the learner counts the teacher's strategy an episode of
+    /// zero progress there, which is how it learns where each teacher pays. A teacher that
+    /// failed (unreachable, a bad answer) is no such lesson: it earns nothing either way.
+    pub teacher_refused: bool,
 }
 
 impl Attempt {
@@ -46,6 +52,7 @@ impl Attempt {
             action,
             procedure: None,
             teacher_failed: None,
+            teacher_refused: false,
         }
     }
 }
@@ -96,28 +103,39 @@ impl Explorer<'_> {
         parts[0].concat(&parts[1])
     }
 
-    /// A mimicry strategy's request to its teacher, counted; `None` when it failed.
-    fn ask_teacher(&mut self, space: Space, goal: &[f64]) -> Option<Demo> {
+    /// A mimicry strategy's request to its teacher, counted; `Err(refused)` when it gave no
+    /// demonstration, `refused` when the goal is outside the teacher's domain.
+    fn ask_teacher(&mut self, space: Space, goal: &[f64]) -> Result<Demo, bool> {
         let (teacher, _) = self
             .teacher
             .expect("a mimicry strategy is given its teacher");
         let name = &teacher.info().name;
         *self.stats.teacher_requests.entry(name.clone()).or_default() += 1;
         match teacher.demonstrate(space, goal) {
-            Ok(d) => Some(d),
+            Ok(d) => Ok(d),
+            Err(TeacherError::NotMyDomain { .. }) => {
+                *self.stats.teacher_refusals.entry(name.clone()).or_default() += 1;
+                Err(true)
+            }
             Err(_) => {
                 *self.stats.teacher_failures.entry(name.clone()).or_default() += 1;
-                None
+                Err(false)
             }
         }
     }
 
-    /// What a mimicry strategy does when its request failed: autonomous action exploration,
-    /// with the teacher named so that it earns no interest.
-    fn fall_back(&mut self, space: Space, goal: &[f64]) -> Result<Attempt, LearnerError> {
-        let mut attempt = autonomous_action::attempt(self, space, goal)?;
-        attempt.teacher_failed = self.teacher.map(|(t, _)| t.info().name.clone());
-        Ok(attempt)
+    /// A mimicry strategy's episode: the teacher's demonstration imitated, or, when it gave
+    /// none, autonomous action exploration with the teacher named so that it earns nothing.
+    fn mimic(&mut self, space: Space, goal: &[f64]) -> Result<Attempt, LearnerError> {
+        match self.ask_teacher(space, goal) {
+            Ok(demo) => self.imitate(demo),
+            Err(refused) => {
+                let mut attempt = autonomous_action::attempt(self, space, goal)?;
+                attempt.teacher_failed = self.teacher.map(|(t, _)| t.info().name.clone());
+                attempt.teacher_refused = refused;
+                Ok(attempt)
+            }
+        }
     }
 
     /// A demonstration, whatever the strategy that asked for it: an action is imitated, a
@@ -214,7 +232,10 @@ pub fn strategies(
                     (None, TeacherKind::Action) => c.action_teacher,
                     (None, TeacherKind::Procedure) => c.procedure_teacher,
                 },
-                domains: Some(info.domains.clone()),
+                domains: match algorithm.teacher_offer {
+                    TeacherOffer::EverySpace => None,
+                    TeacherOffer::OwnDomain => Some(info.domains.clone()),
+                },
             });
         }
     }
