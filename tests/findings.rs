@@ -1,8 +1,10 @@
-//! The paper's robust findings at a small scale, with fixed seeds
-//! (docs/design.md#the-papers-findings). Only what held for every seed tried: the error
-//! comparisons held for 10 of 10 runs of configs/experiments/paper-simulation.toml at 8,000
-//! iterations before issue 15, and still hold for the seeds here; the hierarchy's omega1 was
-//! checked on these two seeds (see README, "What it shows").
+//! The paper's findings at a small scale, with fixed seeds (docs/design.md#the-papers-findings).
+//! The error comparisons held for 10 of 10 runs of configs/experiments/paper-simulation.toml at
+//! 8,000 iterations before issue 15; with issue 15's learner (teachers chosen by the learner
+//! included) SGIM-PB's overall error at 8,000 is below SGIM-ACTS's in 6 of those 10 runs, the
+//! curves crossing between 5,000 and 10,000 (README, "What it shows"): seeds 1 and 2 are two of
+//! the six, so this checks the finding on them, not its robustness. The hierarchy's omega1 was
+//! checked on these two seeds.
 
 use agents::{AlgorithmConfig, Testbench};
 use common::{Setup, Space};

@@ -431,7 +431,16 @@ fn a_new_kind_of_teacher_process_joins_the_fleet() {
             .unwrap_or(0),
         0
     );
-    assert_eq!(served.load(std::sync::atomic::Ordering::Relaxed), asked);
+    // Offered in every space, it was asked outside omega1 too: those requests were refused by
+    // the learner's remote teacher before anything was sent (docs/learner.md), as in one process.
+    let refused = summary["teacher_refusals"]["MyTeacher"]
+        .as_u64()
+        .unwrap_or(0);
+    assert!(refused > 0, "{summary}");
+    assert_eq!(
+        served.load(std::sync::atomic::Ordering::Relaxed),
+        asked - refused
+    );
 }
 
 /// The Teachers baseline preloads every action teacher's repertoire: through the network, from
