@@ -505,3 +505,67 @@ fn the_teachers_baseline_preloads_repertoires_over_the_network() {
     let b = std::fs::read(dir.0.join("single/evaluation.csv")).unwrap();
     assert!(a == b, "the baseline differs over the network");
 }
+
+/// The fleet's processes start from any folder: their default zenoh configurations are built
+/// into the binary (issue 16, item 6); a `--zenoh` file that does not exist is still an error
+/// that names it.
+#[test]
+fn broker_and_teacher_start_outside_the_repository() {
+    let dir = Scratch::new("fleet-elsewhere");
+    let elsewhere = dir.0.join("elsewhere");
+    std::fs::create_dir_all(&elsewhere).unwrap();
+    let ep = endpoint(free_port());
+    let out = dir.path("broker");
+    let mut b = Proc::start_in(
+        "broker",
+        &dir.0,
+        &["broker", "--listen", &ep, "--out", &out],
+        &elsewhere,
+    );
+    b.wait_ready(READY);
+    let setup = support::root().join(SIMULATION);
+    let setup = setup.to_str().unwrap();
+    let mut t = Proc::start_in(
+        "teachers",
+        &dir.0,
+        &[
+            "teacher",
+            "--setup",
+            setup,
+            "--only",
+            "ActionTeacher0",
+            "--connect",
+            &ep,
+        ],
+        &elsewhere,
+    );
+    t.wait_ready(READY);
+    let s = session(&ep);
+    wait_registry(
+        &s,
+        |l| l == ["simulation.ActionTeacher0".to_string()],
+        READY,
+    );
+    drop(s);
+    assert!(t.terminate(READY), "teachers:\n{}", t.log_text());
+    assert!(b.terminate(READY), "broker:\n{}", b.log_text());
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_sgim"))
+        .args([
+            "broker",
+            "--listen",
+            &ep,
+            "--out",
+            &out,
+            "--zenoh",
+            "no/such.json5",
+        ])
+        .current_dir(&elsewhere)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("no/such.json5") && err.contains("no such zenoh configuration file"),
+        "{err}"
+    );
+}

@@ -1,5 +1,7 @@
 //! Opening a zenoh session from a json5 file of configs/zenoh/, with the endpoints a command line
-//! or a fleet file overrides.
+//! or a fleet file overrides. The files of configs/zenoh/ a process defaults to are built into
+//! the binary ([`BUILT_IN`], [`Source::BuiltIn`]): `sgim broker`, `teacher` and `agent` start from
+//! any folder; `--zenoh FILE` reads a file instead.
 //!
 //! Multicast scouting is always switched off: a fleet names its endpoints (on a shared machine
 //! scouting would send packets beyond loopback, and across machines explicit endpoints are what
@@ -16,6 +18,67 @@
 use crate::error::FleetError;
 use std::path::{Path, PathBuf};
 use zenoh::{Config, Session, Wait};
+
+/// The zenoh configurations of configs/zenoh/ that the fleet's processes default to, built into
+/// the binary: (their path in the repository, their text).
+pub const BUILT_IN: [(&str, &str); 2] = [
+    (
+        "configs/zenoh/client.json5",
+        include_str!("../../configs/zenoh/client.json5"),
+    ),
+    (
+        "configs/zenoh/router.json5",
+        include_str!("../../configs/zenoh/router.json5"),
+    ),
+];
+
+/// Where a zenoh configuration comes from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Source {
+    /// A json5 file, read when the session opens.
+    File(PathBuf),
+    /// One of [`BUILT_IN`], by its path in the repository.
+    BuiltIn(&'static str),
+}
+
+impl Source {
+    /// The built-in configuration whose repository path is `name`.
+    pub fn built_in(name: &str) -> Option<Source> {
+        BUILT_IN
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(n, _)| Source::BuiltIn(n))
+    }
+
+    /// How errors name it.
+    pub fn name(&self) -> PathBuf {
+        match self {
+            Source::File(p) => p.clone(),
+            Source::BuiltIn(n) => PathBuf::from(format!("{n} (built in)")),
+        }
+    }
+
+    fn text(&self) -> Result<String, FleetError> {
+        let bad = |message: String| FleetError::Config {
+            file: self.name(),
+            message,
+        };
+        match self {
+            Source::File(file) => {
+                if !file.is_file() {
+                    return Err(bad("no such zenoh configuration file".into()));
+                }
+                common::config::read_text_limited(file, common::config::MAX_CONFIG_BYTES)
+                    .map_err(|e| bad(format!("cannot read: {e}")))
+            }
+            Source::BuiltIn(n) => BUILT_IN
+                .iter()
+                .find(|(name, _)| name == n)
+                .map(|(_, text)| text.to_string())
+                .ok_or_else(|| bad("no such built-in configuration".into())),
+        }
+    }
+}
 
 /// Where a process listens and whom it dials; empty lists keep the file's values.
 #[derive(Debug, Clone, Default)]
@@ -220,15 +283,18 @@ fn json_list(v: &[String]) -> String {
 /// The zenoh configuration of json5 `file` (at most [`common::config::MAX_CONFIG_BYTES`]) with
 /// `endpoints` applied.
 pub fn config(file: &Path, endpoints: &Endpoints) -> Result<Config, FleetError> {
+    config_of(&Source::File(file.to_path_buf()), endpoints)
+}
+
+/// [`config`] from any [`Source`].
+pub fn config_of(source: &Source, endpoints: &Endpoints) -> Result<Config, FleetError> {
+    let name = source.name();
+    let file = name.as_path();
     let bad = |message: String| FleetError::Config {
         file: file.to_path_buf(),
         message,
     };
-    if !file.is_file() {
-        return Err(bad("no such zenoh configuration file".into()));
-    }
-    let text = common::config::read_text_limited(file, common::config::MAX_CONFIG_BYTES)
-        .map_err(|e| bad(format!("cannot read: {e}")))?;
+    let text = source.text()?;
     let mut c = Config::from_json5(&text).map_err(|e| bad(format!("not a zenoh config: {e}")))?;
     let mut set = |key: &str, value: String| {
         c.insert_json5(key, &value)
@@ -261,7 +327,12 @@ pub fn config(file: &Path, endpoints: &Endpoints) -> Result<Config, FleetError> 
 
 /// Opens a session (about 1 to 5 ms on loopback).
 pub fn open(file: &Path, endpoints: &Endpoints) -> Result<Session, FleetError> {
-    open_config(config(file, endpoints)?, file)
+    open_source(&Source::File(file.to_path_buf()), endpoints)
+}
+
+/// [`open`] from any [`Source`].
+pub fn open_source(source: &Source, endpoints: &Endpoints) -> Result<Session, FleetError> {
+    open_config(config_of(source, endpoints)?, &source.name())
 }
 
 fn open_config(c: Config, file: &Path) -> Result<Session, FleetError> {
@@ -281,7 +352,17 @@ fn open_config(c: Config, file: &Path) -> Result<Session, FleetError> {
 /// broker keeps under [`common::wire::MAX_DEMO_FRAME_BYTES`]; datasets and records go on the
 /// ordinary session.
 pub fn open_low_latency(file: &Path, endpoints: &Endpoints) -> Result<Session, FleetError> {
-    let mut c = config(file, endpoints)?;
+    open_low_latency_source(&Source::File(file.to_path_buf()), endpoints)
+}
+
+/// [`open_low_latency`] from any [`Source`].
+pub fn open_low_latency_source(
+    source: &Source,
+    endpoints: &Endpoints,
+) -> Result<Session, FleetError> {
+    let name = source.name();
+    let file = name.as_path();
+    let mut c = config_of(source, endpoints)?;
     for (key, value) in [
         ("transport/unicast/lowlatency", "true"),
         ("transport/unicast/qos/enabled", "false"),

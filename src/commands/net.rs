@@ -1,14 +1,16 @@
 //! What every fleet process is told about the network, and how it waits to be stopped.
 
 use anyhow::{Context, Result};
+use fleet::session::Source;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 #[derive(clap::Args, Clone)]
 pub struct NetArgs {
-    /// The zenoh configuration (json5; multicast scouting is always off). Default:
-    /// configs/zenoh/client.json5, or router.json5 for the broker.
+    /// The zenoh configuration (json5; multicast scouting is always off). Default: the
+    /// repository's configs/zenoh/client.json5, or router.json5 for the broker, built into the
+    /// binary (so that it starts from any folder).
     #[arg(long)]
     pub zenoh: Option<PathBuf>,
     /// Listens on this endpoint (e.g. tcp/127.0.0.1:7447); repeatable; overrides the file.
@@ -68,28 +70,30 @@ impl TlsArgs {
 
 impl NetArgs {
     pub fn open(&self, default_file: &str) -> Result<zenoh::Session> {
-        let (file, endpoints) = self.resolve(default_file)?;
-        fleet::session::open(&file, &endpoints)
-            .with_context(|| format!("opening the zenoh session of {}", file.display()))
+        let (source, endpoints) = self.resolve(default_file)?;
+        fleet::session::open_source(&source, &endpoints)
+            .with_context(|| format!("opening the zenoh session of {}", source.name().display()))
     }
 
     /// A second session of the same file and flags on zenoh's low-latency transport: an
     /// agent's demonstration requests (fleet::session::open_low_latency).
     pub fn open_low_latency(&self, default_file: &str) -> Result<zenoh::Session> {
-        let (file, endpoints) = self.resolve(default_file)?;
-        fleet::session::open_low_latency(&file, &endpoints).with_context(|| {
+        let (source, endpoints) = self.resolve(default_file)?;
+        fleet::session::open_low_latency_source(&source, &endpoints).with_context(|| {
             format!(
                 "opening the low-latency zenoh session of {}",
-                file.display()
+                source.name().display()
             )
         })
     }
 
-    fn resolve(&self, default_file: &str) -> Result<(PathBuf, fleet::Endpoints)> {
-        let file = self
-            .zenoh
-            .clone()
-            .unwrap_or_else(|| PathBuf::from(default_file));
+    /// The configuration (`--zenoh`, else the built-in `default_file`) and the endpoints.
+    fn resolve(&self, default_file: &str) -> Result<(Source, fleet::Endpoints)> {
+        let file = match &self.zenoh {
+            Some(f) => Source::File(f.clone()),
+            None => Source::built_in(default_file)
+                .with_context(|| format!("{default_file} is not a built-in zenoh configuration"))?,
+        };
         let security = match (&self.credentials, &self.user, &self.members) {
             (None, None, None) => None,
             (Some(c), None, Some(m)) => Some(fleet::session::Security::Router {

@@ -37,10 +37,25 @@ impl Proc {
 
     /// [`Proc::start`] with its own `RUST_LOG`.
     pub fn start_logging(name: &str, dir: &Path, args: &[&str], rust_log: &str) -> Proc {
+        Proc::spawn(name, dir, args, rust_log, &super::root())
+    }
+
+    /// [`Proc::start`] from the folder `cwd` instead of the repository root.
+    pub fn start_in(name: &str, dir: &Path, args: &[&str], cwd: &Path) -> Proc {
+        Proc::spawn(
+            name,
+            dir,
+            args,
+            "warn,zenoh=error,fleet=info,broker=info",
+            cwd,
+        )
+    }
+
+    fn spawn(name: &str, dir: &Path, args: &[&str], rust_log: &str, cwd: &Path) -> Proc {
         let log = dir.join(format!("{name}.log"));
         let child = Command::new(env!("CARGO_BIN_EXE_sgim"))
             .args(args)
-            .current_dir(super::root())
+            .current_dir(cwd)
             .env("RUST_LOG", rust_log)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
