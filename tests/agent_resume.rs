@@ -259,8 +259,10 @@ fn a_killed_agent_resumed_ends_as_an_uninterrupted_one_and_its_dataset_is_whole(
     assert_eq!(da["refused"], 0, "{da}");
     assert_eq!(broker["timeouts"], 0, "{broker}");
     assert_eq!(broker["bad_frames"], 0, "{broker}");
-    let (la, _, ra) = broker::store::read_dataset(&dir.0.join("broker/datasets/A.mcap")).unwrap();
-    let (lb, _, rb) = broker::store::read_dataset(&dir.0.join("broker/datasets/B.mcap")).unwrap();
+    let (la, _, _, ra) =
+        broker::store::read_dataset(&dir.0.join("broker/datasets/A.mcap")).unwrap();
+    let (lb, _, _, rb) =
+        broker::store::read_dataset(&dir.0.join("broker/datasets/B.mcap")).unwrap();
     assert_eq!((la.as_str(), lb.as_str()), ("A", "B"));
     assert_eq!(ra.len() as u64, procedures);
     assert_eq!(rb.len() as u64, procedures);

@@ -25,7 +25,7 @@ fn no_record_lost(dir: &Scratch) {
         "{}",
         agent["fleet"]
     );
-    let (_, _, stored) =
+    let (_, _, _, stored) =
         broker::store::read_dataset(&dir.0.join("broker/datasets/right.mcap")).unwrap();
     assert_eq!(stored.len() as u64, procedures);
     assert!(stored.iter().enumerate().all(|(i, r)| r.seq == i as u64));

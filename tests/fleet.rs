@@ -39,9 +39,13 @@ fn the_local_fleet_learns_and_transfers_end_to_end() {
     let left = json(&out.join("left/summary.json"));
     let broker = json(&out.join("broker/summary.json"));
     let stored = broker["datasets"]["right"]["records"].as_u64().unwrap();
-    let (_, setup, on_disk) =
+    let (_, setup, run, on_disk) =
         broker::store::read_dataset(&out.join("broker/datasets/right.mcap")).unwrap();
     assert_eq!(setup, "simulation");
+    assert!(
+        run.contains("learner right") && run.contains("seed"),
+        "{run}"
+    );
     assert!(stored > 0);
     assert_eq!(on_disk.len() as u64, stored);
     assert_eq!(right["procedures"].as_u64().unwrap(), stored);
@@ -219,7 +223,7 @@ fn bad_frames_get_error_replies_and_every_process_keeps_serving() {
     // The goal's last value sits before the two one-byte `None`s of kind and teacher.
     nan[n - 10..n - 2].copy_from_slice(&f64::NAN.to_le_bytes());
     let mut version = good.clone();
-    version[0] = 2;
+    version[0] = 1;
     let teacher_key = keys::teacher_demo("simulation.ProceduralTeacher1").unwrap();
     let mut bad_frames = 0;
     for key in [keys::broker_demo(), teacher_key.clone()] {
@@ -236,7 +240,7 @@ fn bad_frames_get_error_replies_and_every_process_keeps_serving() {
             ErrorCode::NotFinite
         );
         assert_eq!(
-            error_code(&raw_ask(&s, &key, vec![1, 0, 9, 9])),
+            error_code(&raw_ask(&s, &key, vec![2, 0, 9, 9])),
             ErrorCode::Malformed
         );
         match raw_ask(&s, &key, good.clone()) {
@@ -270,6 +274,7 @@ fn bad_frames_get_error_replies_and_every_process_keeps_serving() {
     let batch = |records| ProcedureRecords {
         learner: "x".into(),
         setup: "simulation".into(),
+        run: "a test".into(),
         records,
     };
     publish(wire::encode(&Message::ProcedureRecords(batch(vec![record(0)]))).unwrap());
@@ -277,7 +282,7 @@ fn bad_frames_get_error_replies_and_every_process_keeps_serving() {
     let len = bad.len();
     bad[len - 8..].copy_from_slice(&f64::INFINITY.to_le_bytes());
     publish(bad);
-    publish(vec![1, 0, 4, 0, 0]);
+    publish(vec![2, 0, 4, 0, 0]);
     bad_frames += 2;
     publish(
         wire::encode(&Message::ProcedureRecords(batch(vec![
@@ -567,5 +572,70 @@ fn broker_and_teacher_start_outside_the_repository() {
     assert!(
         err.contains("no/such.json5") && err.contains("no such zenoh configuration file"),
         "{err}"
+    );
+}
+
+/// Issue 16, item 1: a broker restarted on a folder that holds an earlier run's dataset (a
+/// second `docker compose up`, `sgim fleet` into the same --out) refuses another run's records
+/// under that name: the agent stops with an error that says so, and the old dataset is kept as
+/// it was, never passed off as the new run's.
+#[test]
+fn a_new_run_under_an_old_name_is_refused_and_the_old_dataset_kept() {
+    let dir = Scratch::new("fleet-stale");
+    let ep = endpoint(free_port());
+    let agent = |seed: &str, out: &str| {
+        support::sgim(&[
+            "agent",
+            "--name",
+            "right",
+            "--setup",
+            SIMULATION,
+            "--algorithm",
+            "IM-PB",
+            "--iterations",
+            "300",
+            "--seed",
+            seed,
+            "--out",
+            &dir.path(out),
+            "--connect",
+            &ep,
+            "--no-record",
+            "--evaluate-every",
+            "300",
+        ])
+    };
+    let dataset = dir.0.join("broker/datasets/right.mcap");
+    let mut b = broker(&dir, &ep);
+    support::ok(&agent("1", "first"));
+    assert!(b.terminate(READY), "broker:\n{}", b.log_text());
+    let (_, _, run, before) = broker::store::read_dataset(&dataset).unwrap();
+    assert!(!before.is_empty());
+    assert!(run.contains("seed 1"), "{run}");
+
+    let mut b = broker(&dir, &ep);
+    let o = agent("2", "second");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "the second run was accepted:\n{err}");
+    assert!(
+        err.contains("refused learner right's procedure records") && err.contains(&run),
+        "{err}"
+    );
+    let summary = json(&dir.0.join("second/summary.json"));
+    assert!(summary["fleet"]["refused"].is_string(), "{summary}");
+    assert!(b.terminate(READY), "broker:\n{}", b.log_text());
+    let broker_summary = json(&dir.0.join("broker/summary.json"));
+    assert!(
+        broker_summary["datasets"]["right"]["conflicts"]
+            .as_u64()
+            .unwrap()
+            > 0,
+        "{broker_summary}"
+    );
+    let (_, _, run_after, after) = broker::store::read_dataset(&dataset).unwrap();
+    assert_eq!(
+        (run_after, after),
+        (run, before),
+        "the first run's dataset is as it was"
     );
 }

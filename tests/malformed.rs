@@ -58,6 +58,7 @@ fn records(seqs: std::ops::Range<u64>) -> Message {
     Message::ProcedureRecords(ProcedureRecords {
         learner: "x".into(),
         setup: "simulation".into(),
+        run: "a test".into(),
         records: seqs
             .map(|seq| ProcedureRecordMsg {
                 seq,

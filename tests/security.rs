@@ -34,6 +34,7 @@ fn records(learner: &str) -> Vec<u8> {
     wire::encode(&Message::ProcedureRecords(ProcedureRecords {
         learner: learner.into(),
         setup: "simulation".into(),
+        run: "the right arm's".into(),
         records: vec![ProcedureRecordMsg {
             seq: 0,
             spaces: [Space::Omega0, Space::Omega0],

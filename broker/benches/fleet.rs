@@ -598,7 +598,7 @@ fn batch_transfer(ctx: &RunContext, spec: &RunSpec, learner: &zenoh::Session) {
     let setup = &ctx.setup;
     let world = setup.world();
     let out = Run::new(ctx, spec).execute().unwrap().output;
-    let mut publisher = DatasetPublisher::new(learner, "right", &setup.name).unwrap();
+    let mut publisher = DatasetPublisher::new(learner, "right", &setup.name, "the bench").unwrap();
     let t = Instant::now();
     publisher.publish(&out.procedures).unwrap();
     let published = t.elapsed().as_secs_f64();

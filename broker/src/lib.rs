@@ -71,6 +71,8 @@ pub struct BrokerStats {
 #[derive(Debug, Clone, Serialize)]
 pub struct DatasetStats {
     pub setup: String,
+    /// The run whose records these are.
+    pub run: String,
     pub records: usize,
     #[serde(flatten)]
     pub totals: Appended,
@@ -186,6 +188,7 @@ impl Broker {
                         k.clone(),
                         DatasetStats {
                             setup: d.setup.clone(),
+                            run: d.run.clone(),
                             records: d.records.len(),
                             totals: d.totals,
                         },
@@ -294,20 +297,31 @@ fn dataset_records(s: &Shared, sample: &Sample) {
         Ok(Message::ProcedureRecords(b)) if Some(b.learner.as_str()) == learner => {
             let learner = b.learner.clone();
             let mut store = s.store();
-            match store.append(b) {
-                Ok(a) => {
-                    let next_seq = store.datasets[&learner].records.len() as u64;
-                    drop(store);
-                    if let Ok(key) = keys::dataset_ack(&learner) {
-                        let ack = DatasetAck {
-                            learner,
-                            next_seq,
-                            gap: a.refused > 0,
-                        };
-                        s.send(Outgoing::Put(key, Message::DatasetAck(ack)));
-                    }
+            let (gap, refused) = match store.append(b) {
+                Ok(a) => (a.refused > 0, String::new()),
+                // Nothing of the batch stored: the learner is told why, and stops.
+                Err(StoreError::Conflict { message, .. }) => {
+                    tracing::error!("dataset {learner}: refused: {message}");
+                    (false, message)
                 }
-                Err(e) => tracing::error!("dataset {learner}: {e}"),
+                Err(e) => {
+                    tracing::error!("dataset {learner}: {e}");
+                    return;
+                }
+            };
+            let next_seq = store
+                .datasets
+                .get(&learner)
+                .map_or(0, |d| d.records.len() as u64);
+            drop(store);
+            if let Ok(key) = keys::dataset_ack(&learner) {
+                let ack = DatasetAck {
+                    learner,
+                    next_seq,
+                    gap,
+                    refused,
+                };
+                s.send(Outgoing::Put(key, Message::DatasetAck(ack)));
             }
         }
         Ok(m) => s.bad_frame(
@@ -349,11 +363,13 @@ fn dataset_query(s: &Arc<Shared>, q: &Query) {
         Some(ds) => ProcedureRecords {
             learner: d.learner.clone(),
             setup: ds.setup.clone(),
+            run: ds.run.clone(),
             records: ds.batch(d.from_seq, d.max_records as usize).to_vec(),
         },
         None => ProcedureRecords {
             learner: d.learner.clone(),
             setup: String::new(),
+            run: String::new(),
             records: Vec::new(),
         },
     };

@@ -6,6 +6,13 @@
 //! record after a gap is refused and counted, and the broker's acknowledgement (DatasetAck)
 //! tells the learner where to resend from.
 //!
+//! A dataset is one run's: its file keeps the run's identity (`run` in the channel's metadata).
+//! A batch of another run under the same learner name, or a record that repeats a stored
+//! sequence number with other content, is refused whole ([`StoreError::Conflict`], counted in
+//! `conflicts`): never taken for a duplicate, so a new run never passes off the old run's
+//! records as its own. A file written before runs were named has an unknown run (empty):
+//! only the content check applies to it.
+//!
 //! Durability: each batch is written as one MCAP chunk, flushed and fsynced (`sync_data`) before
 //! it is acknowledged, so an acknowledged record survives a SIGKILL or a power cut. The file is
 //! finished (summary, footer) when the broker stops. At start the store reads its folder back; a
@@ -34,6 +41,9 @@ const SCHEMA: &str = r#"{"type":"object","properties":{"seq":{"type":"integer"},
 pub enum StoreError {
     #[error("{file}: {message}")]
     File { file: PathBuf, message: String },
+    /// A batch refused whole: another run's, or contradicting a stored record.
+    #[error("dataset {learner}: {message}")]
+    Conflict { learner: String, message: String },
 }
 
 fn file_err(file: &Path, e: impl std::fmt::Display) -> StoreError {
@@ -49,6 +59,8 @@ pub struct Appended {
     pub stored: u64,
     pub duplicates: u64,
     pub refused: u64,
+    /// Records of batches refused whole (another run's, or contradicting a stored record).
+    pub conflicts: u64,
 }
 
 struct DatasetFile {
@@ -62,6 +74,8 @@ struct DatasetFile {
 pub struct Dataset {
     pub learner: String,
     pub setup: String,
+    /// The identity of the run whose records these are (empty: unknown, an older file).
+    pub run: String,
     pub records: Vec<ProcedureRecordMsg>,
     pub totals: Appended,
     path: PathBuf,
@@ -88,6 +102,7 @@ impl Dataset {
             ("format".to_string(), FORMAT.to_string()),
             ("learner".to_string(), self.learner.clone()),
             ("setup".to_string(), self.setup.clone()),
+            ("run".to_string(), self.run.clone()),
         ]);
         let channel = writer
             .add_channel(schema, TOPIC, "json", &meta)
@@ -122,8 +137,39 @@ impl Dataset {
         f.sync.sync_data().map_err(|e| file_err(&path, e))
     }
 
-    /// Appends a batch (records must continue the dataset), writing what it stores.
+    /// Why the batch cannot be this dataset's, if it cannot: another run's, or a record with a
+    /// stored sequence number and other content.
+    fn conflict(&self, batch: &ProcedureRecords) -> Option<String> {
+        if !self.run.is_empty() && batch.run != self.run {
+            return Some(format!(
+                "it holds the records of run `{}`, these are of run `{}`: start the broker on \
+                 another folder, or give this learner another name",
+                self.run, batch.run
+            ));
+        }
+        batch.records.iter().find_map(|r| {
+            let stored = self.records.get(r.seq as usize)?;
+            (stored != r).then(|| {
+                format!(
+                    "record {} differs from the one stored under that number: another run's \
+                     records under the same name (start the broker on another folder, or give \
+                     this learner another name)",
+                    r.seq
+                )
+            })
+        })
+    }
+
+    /// Appends a batch (records must continue the dataset), writing what it stores; a batch
+    /// that conflicts with the dataset is refused whole.
     pub fn append(&mut self, batch: ProcedureRecords) -> Result<Appended, StoreError> {
+        if let Some(message) = self.conflict(&batch) {
+            self.totals.conflicts += batch.records.len() as u64;
+            return Err(StoreError::Conflict {
+                learner: self.learner.clone(),
+                message,
+            });
+        }
         let mut a = Appended::default();
         let from = self.records.len();
         for r in batch.records {
@@ -209,7 +255,7 @@ impl Store {
         }
         files.sort();
         for path in files {
-            let (learner, setup, records) = read_dataset(&path)?;
+            let (learner, setup, run, records) = read_dataset(&path)?;
             if store.datasets.contains_key(&learner) {
                 return Err(file_err(&path, format!("a second dataset of {learner}")));
             }
@@ -219,10 +265,11 @@ impl Store {
                 path.display()
             );
             let tmp = path.with_extension("mcap.tmp");
-            store.create(&learner, &setup, &tmp)?;
+            store.create(&learner, &setup, &run, &tmp)?;
             store.append(ProcedureRecords {
                 learner: learner.clone(),
                 setup,
+                run,
                 records,
             })?;
             let target = dir.join(format!("{learner}.mcap"));
@@ -235,10 +282,17 @@ impl Store {
         Ok(store)
     }
 
-    fn create(&mut self, learner: &str, setup: &str, at: &Path) -> Result<(), StoreError> {
+    fn create(
+        &mut self,
+        learner: &str,
+        setup: &str,
+        run: &str,
+        at: &Path,
+    ) -> Result<(), StoreError> {
         let mut d = Dataset {
             learner: learner.to_string(),
             setup: setup.to_string(),
+            run: run.to_string(),
             records: Vec::new(),
             totals: Appended::default(),
             path: self.dir.join(format!("{learner}.mcap")),
@@ -255,7 +309,7 @@ impl Store {
         let learner = batch.learner.clone();
         if !self.datasets.contains_key(&learner) {
             let path = self.dir.join(format!("{learner}.mcap"));
-            self.create(&learner, &batch.setup, &path)?;
+            self.create(&learner, &batch.setup, &batch.run, &path)?;
             sync_dir(&self.dir)?;
         }
         let id = self
@@ -297,17 +351,28 @@ fn sync_dir(dir: &Path) -> Result<(), StoreError> {
         .map_err(|e| file_err(dir, format!("cannot sync the folder: {e}")))
 }
 
-/// A dataset file's learner, setup and records, up to a tear if the file was not finished.
-pub fn read_dataset(path: &Path) -> Result<(String, String, Vec<ProcedureRecordMsg>), StoreError> {
+/// A dataset file's learner, setup, run and records.
+pub type DatasetContents = (String, String, String, Vec<ProcedureRecordMsg>);
+
+/// A dataset file's learner, setup, run and records, up to a tear if the file was not finished.
+pub fn read_dataset(path: &Path) -> Result<DatasetContents, StoreError> {
     let bytes = common::config::read_limited(path, common::config::MAX_DATASET_BYTES)
         .map_err(|e| file_err(path, format!("cannot read: {e}")))?;
     let mut learner = None;
     let mut setup = String::new();
+    let mut run = String::new();
     let mut records = Vec::new();
     // The mcap crate can panic on some corrupt files (found by the fuzz job): the records read
     // before are kept, like those before a tear.
     let parsed = common::panic_guard::parse_guarded(path, || {
-        read_records(path, &bytes, &mut learner, &mut setup, &mut records)
+        read_records(
+            path,
+            &bytes,
+            &mut learner,
+            &mut setup,
+            &mut run,
+            &mut records,
+        )
     });
     match parsed {
         Ok(r) => r?,
@@ -329,11 +394,12 @@ pub fn read_dataset(path: &Path) -> Result<(String, String, Vec<ProcedureRecordM
     common::wire::Message::ProcedureRecords(ProcedureRecords {
         learner: learner.clone(),
         setup: setup.clone(),
+        run: run.clone(),
         records: records.clone(),
     })
     .validate()
     .map_err(|e| file_err(path, e))?;
-    Ok((learner, setup, records))
+    Ok((learner, setup, run, records))
 }
 
 /// The records of a dataset file's bytes into `records`, up to a tear.
@@ -342,6 +408,7 @@ fn read_records(
     bytes: &[u8],
     learner: &mut Option<String>,
     setup: &mut String,
+    run: &mut String,
     records: &mut Vec<ProcedureRecordMsg>,
 ) -> Result<(), StoreError> {
     // Chunks unopened first: the store writes uncompressed ones, and mcap 0.26 may abort on a
@@ -388,10 +455,98 @@ fn read_records(
             }
             *learner = meta.get("learner").cloned();
             *setup = meta.get("setup").cloned().unwrap_or_default();
+            *run = meta.get("run").cloned().unwrap_or_default();
         }
         let r: ProcedureRecordMsg = serde_json::from_slice(&m.data)
             .map_err(|e| file_err(path, format!("record {}: {e}", records.len())))?;
         records.push(r);
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(seq: u64, x: f64) -> ProcedureRecordMsg {
+        ProcedureRecordMsg {
+            seq,
+            spaces: [Space::Omega0, Space::Omega0],
+            subgoals: [vec![0.25, -0.1], vec![x, 0.2]],
+            len: 2,
+            outcomes: vec![(Space::Omega0, vec![x, 0.2])],
+        }
+    }
+
+    fn batch(run: &str, records: Vec<ProcedureRecordMsg>) -> ProcedureRecords {
+        ProcedureRecords {
+            learner: "right".into(),
+            setup: "simulation".into(),
+            run: run.into(),
+            records,
+        }
+    }
+
+    fn folder(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("sgim-store-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    /// Issue 16, item 1: a broker started on a folder that holds an earlier run's dataset
+    /// refuses the new run's records, and keeps the old ones as they were.
+    #[test]
+    fn another_run_under_the_same_name_is_refused_and_the_stored_run_kept() {
+        let dir = folder("other-run");
+        let mut s = Store::open(&dir).unwrap();
+        s.append(batch("run A", vec![record(0, 0.3), record(1, 0.4)]))
+            .unwrap();
+        s.finish().unwrap();
+        drop(s);
+        let mut s = Store::open(&dir).unwrap();
+        assert_eq!(s.datasets["right"].run, "run A");
+        // The new run's records are the same numbers with other content.
+        let e = s
+            .append(batch(
+                "run B",
+                vec![record(0, 0.5), record(1, 0.6), record(2, 0.7)],
+            ))
+            .unwrap_err();
+        let text = e.to_string();
+        assert!(matches!(e, StoreError::Conflict { .. }), "{text}");
+        assert!(text.contains("run A") && text.contains("run B"), "{text}");
+        let d = &s.datasets["right"];
+        assert_eq!(d.records, [record(0, 0.3), record(1, 0.4)]);
+        assert_eq!(d.totals.conflicts, 3);
+        // The run that made it goes on as before: duplicates skipped, the next one stored.
+        let a = s
+            .append(batch("run A", vec![record(1, 0.4), record(2, 0.8)]))
+            .unwrap();
+        assert_eq!((a.stored, a.duplicates), (1, 1));
+        s.finish().unwrap();
+        let (_, _, run, on_disk) = read_dataset(&dir.join("right.mcap")).unwrap();
+        assert_eq!(run, "run A");
+        assert_eq!(on_disk, [record(0, 0.3), record(1, 0.4), record(2, 0.8)]);
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    /// A record that repeats a stored sequence number with other content is refused, never
+    /// acknowledged as a duplicate, even when the dataset's run is unknown (an older file).
+    #[test]
+    fn a_repeated_number_with_other_content_is_refused_not_a_duplicate() {
+        let dir = folder("conflict");
+        let mut s = Store::open(&dir).unwrap();
+        s.append(batch("", vec![record(0, 0.3)])).unwrap();
+        let e = s
+            .append(batch("anyone", vec![record(0, 0.9), record(1, 0.4)]))
+            .unwrap_err();
+        assert!(e.to_string().contains("record 0 differs"), "{e}");
+        assert_eq!(s.datasets["right"].records, [record(0, 0.3)]);
+        let a = s
+            .append(batch("anyone", vec![record(0, 0.3), record(1, 0.4)]))
+            .unwrap();
+        assert_eq!((a.stored, a.duplicates), (1, 1));
+        s.finish().unwrap();
+        std::fs::remove_dir_all(dir).unwrap();
+    }
 }

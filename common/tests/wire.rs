@@ -50,6 +50,7 @@ fn samples() -> Vec<Message> {
         Message::ProcedureRecords(ProcedureRecords {
             learner: "right-arm".into(),
             setup: "simulation".into(),
+            run: "learner right-arm setup simulation algorithm SGIM-PB seed 1".into(),
             records: vec![ProcedureRecordMsg {
                 seq: 0,
                 spaces: [Space::Omega0, Space::Omega0],
@@ -71,6 +72,7 @@ fn samples() -> Vec<Message> {
             learner: "right-arm".into(),
             next_seq: 1200,
             gap: true,
+            refused: String::new(),
         }),
         Message::TeacherList(TeacherList {
             teachers: vec![TeacherAnnouncement {
@@ -114,7 +116,7 @@ fn the_layout_is_the_documented_one() {
         kind: None,
         teacher: Some("T".into()),
     });
-    let mut want: Vec<u8> = vec![1, 0]; // version 1
+    let mut want: Vec<u8> = vec![2, 0]; // version 2
     want.extend(0u32.to_le_bytes()); // Message::DemoRequest
     want.extend(7u64.to_le_bytes()); // request_id
     want.extend(1u64.to_le_bytes()); // learner: length...
@@ -133,12 +135,13 @@ fn the_layout_is_the_documented_one() {
 #[test]
 fn another_version_is_refused() {
     let mut f = encode(&samples()[0]).unwrap();
-    f[0] = 2;
+    // Version 1, the one before `run` and `refused`.
+    f[0] = 1;
     assert!(matches!(
         decode(&f),
         Err(WireError::Version {
-            got: 2,
-            expected: 1
+            got: 1,
+            expected: 2
         })
     ));
     assert_eq!(decode(&f).unwrap_err().code(), ErrorCode::Version);

@@ -257,15 +257,30 @@ pub fn run_agent_checkpointed(
         evaluate_at: Vec::new(),
         execution_sample: spec.execution_sample,
     };
-    let mut publisher = DatasetPublisher::new(session, &spec.name, &ctx.setup.name)?;
+    // The run's identity: what a resumed run keeps and another run does not share.
+    let run_id = format!(
+        "learner {} setup {} algorithm {} seed {} iterations {}",
+        spec.name, ctx.setup.name, run_spec.algorithm.name, spec.seed, spec.iterations
+    );
+    let mut publisher = DatasetPublisher::new(session, &spec.name, &ctx.setup.name, &run_id)?;
     let mut publish_error: Option<FleetError> = None;
     let n = spec.iterations;
     let mut hook = |learner: &Learner, it: usize| {
         if it.is_multiple_of(spec.publish_every) || it == n {
-            if let Err(e) = publisher.publish(learner.memory().procedures()) {
-                // Kept going: the records stay in memory and go with the next batch.
-                tracing::warn!("{e}");
-                publish_error = Some(e);
+            match publisher.publish(learner.memory().procedures()) {
+                Ok(_) => {}
+                // The broker keeps another run's records under this name: learning on would
+                // store nothing. The run stops (its files are written) and the agent fails.
+                Err(e @ FleetError::DatasetRefused { .. }) => {
+                    tracing::error!("{e}");
+                    publish_error = Some(e);
+                    return false;
+                }
+                Err(e) => {
+                    // Kept going: the records stay in memory and go with the next batch.
+                    tracing::warn!("{e}");
+                    publish_error = Some(e);
+                }
             }
         }
         if it.is_multiple_of(1000) {
@@ -289,9 +304,23 @@ pub fn run_agent_checkpointed(
     let (out, mut summary) = (done.output, done.summary);
     // The last records, and the broker's acknowledgement of all of them (bounded: a broker that
     // is gone leaves them unacknowledged, which the summary says).
-    let acked = publisher.finish(&out.procedures, spec.timeouts.dataset)?;
+    let acked = match publisher.finish(&out.procedures, spec.timeouts.dataset) {
+        Ok(acked) => acked,
+        Err(e @ FleetError::DatasetRefused { .. }) => {
+            summary["fleet"] = json!({
+                "learner": spec.name,
+                "run": run_id,
+                "refused": e.to_string(),
+                "stopped_early": out.iterations < spec.iterations,
+            });
+            outputs::write_summary(&spec.out, &summary)?;
+            return Err(e.into());
+        }
+        Err(e) => return Err(e.into()),
+    };
     summary["fleet"] = json!({
         "learner": spec.name,
+        "run": run_id,
         "published_records": publisher.sent(),
         "acknowledged_records": acked,
         "resends": publisher.resends(),

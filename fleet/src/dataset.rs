@@ -7,6 +7,10 @@
 //! acknowledgement when the broker reports a gap (it restarted, or a link was cut) or when an
 //! acknowledgement is overdue. The learner keeps every record in memory anyway, so nothing is
 //! buffered twice; the broker skips duplicates, so a resend never doubles a record.
+//!
+//! Each batch names the run that made it (`run`): the broker refuses another run's records
+//! under a dataset's name, and a refusal ends the publishing with
+//! [`FleetError::DatasetRefused`] (broker/src/store.rs).
 
 use crate::error::FleetError;
 use crate::exchange;
@@ -30,12 +34,15 @@ struct Acks {
     next: usize,
     /// The broker saw a gap: resend from `next`.
     gap: bool,
+    /// The broker refused the records, saying why.
+    refused: Option<String>,
 }
 
 /// Streams a learner's procedure records, numbered 0, 1, 2...
 pub struct DatasetPublisher {
     learner: String,
     setup: String,
+    run: String,
     publisher: Publisher<'static>,
     sent: usize,
     last_send: Instant,
@@ -45,7 +52,14 @@ pub struct DatasetPublisher {
 }
 
 impl DatasetPublisher {
-    pub fn new(session: &Session, learner: &str, setup: &str) -> Result<Self, FleetError> {
+    /// The publisher of `learner`'s records, made by the run `run` (its identity: see
+    /// `common::wire::ProcedureRecords::run`).
+    pub fn new(
+        session: &Session,
+        learner: &str,
+        setup: &str,
+        run: &str,
+    ) -> Result<Self, FleetError> {
         let key = keys::dataset_records(learner)?;
         let publisher = session
             .declare_publisher(key.clone())
@@ -61,6 +75,10 @@ impl DatasetPublisher {
                 move |sample| match wire::decode(&sample.payload().to_bytes()) {
                     Ok(Message::DatasetAck(ack)) if ack.learner == me => {
                         let mut a = a.lock().unwrap_or_else(|p| p.into_inner());
+                        if !ack.refused.is_empty() {
+                            a.refused = Some(ack.refused);
+                            return;
+                        }
                         // Acknowledgements may come out of order: keep the furthest, but a gap
                         // report (a restarted broker) is believed as it is.
                         if ack.gap {
@@ -81,6 +99,7 @@ impl DatasetPublisher {
         Ok(DatasetPublisher {
             learner: learner.to_string(),
             setup: setup.to_string(),
+            run: run.to_string(),
             publisher,
             sent: 0,
             last_send: Instant::now(),
@@ -98,6 +117,18 @@ impl DatasetPublisher {
     /// How many times the stream went back to the last acknowledgement.
     pub fn resends(&self) -> usize {
         self.resends
+    }
+
+    /// The broker's refusal, if it refused the records.
+    fn check_refused(&self) -> Result<(), FleetError> {
+        let a = self.acks.lock().unwrap_or_else(|p| p.into_inner());
+        match &a.refused {
+            Some(reason) => Err(FleetError::DatasetRefused {
+                learner: self.learner.clone(),
+                reason: reason.clone(),
+            }),
+            None => Ok(()),
+        }
     }
 
     /// Goes back to the last acknowledgement if the broker reported a gap, or if records sent
@@ -121,6 +152,7 @@ impl DatasetPublisher {
     /// Publishes the records of `all` (the learner's whole procedure memory) not sent yet, and
     /// again those not acknowledged in time.
     pub fn publish(&mut self, all: &[ProcedureRecord]) -> Result<usize, FleetError> {
+        self.check_refused()?;
         self.rewind();
         let start = self.sent;
         while self.sent < all.len() {
@@ -140,6 +172,7 @@ impl DatasetPublisher {
             let frame = wire::encode(&Message::ProcedureRecords(ProcedureRecords {
                 learner: self.learner.clone(),
                 setup: self.setup.clone(),
+                run: self.run.clone(),
                 records,
             }))?;
             self.publisher
@@ -163,6 +196,7 @@ impl DatasetPublisher {
         loop {
             self.publish(all)?;
             let acked = self.acked();
+            self.check_refused()?;
             if acked >= all.len() || Instant::now() > end {
                 return Ok(acked);
             }

@@ -23,6 +23,9 @@ pub enum FleetError {
     },
     #[error("{0}")]
     Dataset(String),
+    /// The broker refused a learner's records (another run's dataset holds that name).
+    #[error("the broker refused learner {learner}'s procedure records: {reason}")]
+    DatasetRefused { learner: String, reason: String },
     #[error("{what}: {source}")]
     Io {
         what: String,

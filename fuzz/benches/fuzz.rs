@@ -152,6 +152,7 @@ fn wire_seeds() -> Vec<Vec<u8>> {
         Message::ProcedureRecords(ProcedureRecords {
             learner: "right".into(),
             setup: "simulation".into(),
+            run: "fuzz".into(),
             records: (0..3).map(record).collect(),
         }),
         Message::DatasetQuery(DatasetQuery {

@@ -130,6 +130,10 @@ pub struct ProcedureRecords {
     pub learner: String,
     /// The learner's setup name (a dataset of another table does not transfer).
     pub setup: String,
+    /// The identity of the run that made the records (an agent's: its name, setup, algorithm,
+    /// seed and iterations): a dataset holds one run's records, and the broker refuses another
+    /// run's under the same learner name. Empty in a reply, or unknown.
+    pub run: String,
     pub records: Vec<ProcedureRecordMsg>,
 }
 
@@ -148,6 +152,10 @@ pub struct DatasetAck {
     pub learner: String,
     pub next_seq: u64,
     pub gap: bool,
+    /// Empty, or why the broker refused the batch: the dataset under that name is another
+    /// run's, or a record repeats a stored sequence number with other content. Nothing of the
+    /// batch was stored; the learner stops publishing and says so.
+    pub refused: String,
 }
 
 /// The live teachers the broker routes to, in name order.

@@ -16,7 +16,7 @@ use crate::outcome::Space;
 use thiserror::Error;
 
 /// Bumped whenever a message's layout changes.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 /// The name under which the broker answers as a procedural teacher drawn from the other
 /// learners' live datasets.
 pub const LIVE_TRANSFER_TEACHER: &str = "LiveTransfer";
