@@ -639,3 +639,83 @@ fn a_new_run_under_an_old_name_is_refused_and_the_old_dataset_kept() {
         "the first run's dataset is as it was"
     );
 }
+
+/// Issue 16, item 3: a teacher that answers after the broker's forward timeout makes the
+/// broker answer `Error Timeout` (zenoh ends the forwarded query with a "Timeout" error reply,
+/// which was passed on as Internal), counted in the broker's timeouts.
+#[test]
+fn a_teacher_too_slow_for_the_broker_is_a_timeout() {
+    use common::teacher::TeacherKind;
+    use common::wire::{DemoBody, DemoReply, TeacherAnnouncement};
+    let dir = Scratch::new("fleet-slow");
+    let ep = endpoint(free_port());
+    let mut b = broker_with(&dir, &ep, &["--forward-timeout-ms", "100"]);
+    let s = session(&ep);
+    let _info = s
+        .declare_queryable("sgim/teachers/Slow/info")
+        .callback(|q| {
+            let a = TeacherAnnouncement {
+                name: "Slow".into(),
+                kind: TeacherKind::Procedure,
+                domains: vec![Space::Omega1],
+            };
+            let m = wire::encode(&Message::TeacherAnnouncement(a)).unwrap();
+            q.reply(q.key_expr().clone(), m).wait().unwrap();
+        })
+        .wait()
+        .unwrap();
+    let _demo = s
+        .declare_queryable("sgim/teachers/Slow/demo")
+        .callback(|q| {
+            // Answers, but five times the broker's timeout late.
+            std::thread::spawn(move || {
+                std::thread::sleep(Duration::from_millis(500));
+                let Ok(Message::DemoRequest(r)) = wire::decode(&q.payload().unwrap().to_bytes())
+                else {
+                    return;
+                };
+                let m = Message::DemoReply(DemoReply {
+                    request_id: r.request_id,
+                    teacher: "Slow".into(),
+                    space: r.space,
+                    outcome: r.goal.clone(),
+                    demo: DemoBody::Procedure {
+                        spaces: [Space::Omega0, Space::Omega0],
+                        subgoals: [vec![0.25, -0.10], r.goal.clone()],
+                    },
+                });
+                let _ = q
+                    .reply(q.key_expr().clone(), wire::encode(&m).unwrap())
+                    .wait();
+            });
+        })
+        .wait()
+        .unwrap();
+    let _token = s
+        .liveliness()
+        .declare_token("sgim/teachers/Slow")
+        .wait()
+        .unwrap();
+    wait_registry(&s, |l| l == ["Slow".to_string()], Duration::from_secs(5));
+    let ask = wire::encode(&Message::DemoRequest(DemoRequest {
+        request_id: 3,
+        learner: "L".into(),
+        space: Space::Omega1,
+        goal: vec![0.3, -0.1],
+        kind: None,
+        teacher: Some("Slow".into()),
+    }))
+    .unwrap();
+    for _ in 0..3 {
+        match raw_ask(&s, &keys::broker_demo(), ask.clone()) {
+            Message::Error(e) => {
+                assert_eq!(e.code, ErrorCode::Timeout, "{e:?}");
+                assert_eq!(e.request_id, 3);
+            }
+            other => panic!("expected an Error Timeout, got {other:?}"),
+        }
+    }
+    assert!(b.terminate(READY), "broker:\n{}", b.log_text());
+    let summary = json(&dir.0.join("broker/summary.json"));
+    assert_eq!(summary["timeouts"], 3, "{summary}");
+}

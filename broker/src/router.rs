@@ -155,6 +155,9 @@ impl Pending {
                     )
                 }
             },
+            // zenoh ends a query unanswered within its timeout with this error reply: the
+            // teacher was too slow, which is a Timeout, not an Internal error.
+            Err(e) if e.payload().to_bytes().as_ref() == ZENOH_TIMEOUT => self.timed_out(),
             Err(e) => exchange::refusal(
                 self.request_id,
                 ErrorCode::Internal,
@@ -167,21 +170,29 @@ impl Pending {
         };
         demo_reply(&q, &m);
     }
+
+    /// The Timeout refusal of a request its teacher did not answer in time, counted.
+    fn timed_out(&self) -> Message {
+        self.shared
+            .counters
+            .timeouts
+            .fetch_add(1, Ordering::Relaxed);
+        let ms = self.shared.config.forward_timeout.as_millis();
+        exchange::refusal(
+            self.request_id,
+            ErrorCode::Timeout,
+            format!("teacher {} did not answer within {ms} ms", self.teacher),
+        )
+    }
 }
+
+/// The payload of the error reply zenoh 1.x gives a query whose timeout expired.
+const ZENOH_TIMEOUT: &[u8] = b"Timeout";
 
 impl Drop for Pending {
     fn drop(&mut self) {
         if let Some(q) = self.take() {
-            self.shared
-                .counters
-                .timeouts
-                .fetch_add(1, Ordering::Relaxed);
-            let ms = self.shared.config.forward_timeout.as_millis();
-            let m = exchange::refusal(
-                self.request_id,
-                ErrorCode::Timeout,
-                format!("teacher {} did not answer within {ms} ms", self.teacher),
-            );
+            let m = self.timed_out();
             self.shared.send(Outgoing::Reply(q, m));
         }
     }
