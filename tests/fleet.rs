@@ -719,3 +719,38 @@ fn a_teacher_too_slow_for_the_broker_is_a_timeout() {
     let summary = json(&dir.0.join("broker/summary.json"));
     assert_eq!(summary["timeouts"], 3, "{summary}");
 }
+
+/// Issue 16, item 4: a teacher that declares its liveliness token before its queryables is
+/// routed once they are there (the broker asks again for its announcement, and says so).
+#[test]
+fn a_teacher_that_declares_its_token_first_is_routed() {
+    use common::teacher::TeacherKind;
+    use common::wire::TeacherAnnouncement;
+    let dir = Scratch::new("fleet-token-first");
+    let ep = endpoint(free_port());
+    let mut b = broker(&dir, &ep);
+    let s = session(&ep);
+    let _token = s
+        .liveliness()
+        .declare_token("sgim/teachers/Early")
+        .wait()
+        .unwrap();
+    // The broker's first query found nothing to answer it.
+    b.wait_log("teacher Early: no announcement yet", READY);
+    let _info = s
+        .declare_queryable("sgim/teachers/Early/info")
+        .callback(|q| {
+            let a = TeacherAnnouncement {
+                name: "Early".into(),
+                kind: TeacherKind::Procedure,
+                domains: vec![Space::Omega1],
+            };
+            let m = wire::encode(&Message::TeacherAnnouncement(a)).unwrap();
+            q.reply(q.key_expr().clone(), m).wait().unwrap();
+        })
+        .wait()
+        .unwrap();
+    wait_registry(&s, |l| l == ["Early".to_string()], Duration::from_secs(10));
+    b.wait_log("teacher Early is live", READY);
+    assert!(b.terminate(READY), "broker:\n{}", b.log_text());
+}

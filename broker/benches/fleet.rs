@@ -170,6 +170,7 @@ fn serve(role: &str) {
                         store: scratch.join("datasets"),
                         forward_timeout: Duration::from_millis(150),
                         info_timeout: Duration::from_secs(1),
+                        info_tries: 6,
                     },
                 )
                 .unwrap(),

@@ -11,4 +11,11 @@ pub struct BrokerConfig {
     pub forward_timeout: Duration,
     /// How long the registry waits for a new teacher's announcement.
     pub info_timeout: Duration,
+    /// How many times the registry asks a new teacher for its announcement before it gives up
+    /// on it (a teacher may declare its token before its queryables); the waits between tries
+    /// double from [`FIRST_RETRY`].
+    pub info_tries: u32,
 }
+
+/// The wait before the second announcement query; each further one waits twice as long.
+pub const FIRST_RETRY: Duration = Duration::from_millis(100);

@@ -16,6 +16,7 @@ mod state;
 pub mod store;
 
 pub use config::BrokerConfig;
+use config::FIRST_RETRY;
 
 use common::wire::{self, keys, DatasetAck, ErrorCode, Message, ProcedureRecords, TeacherList};
 use fleet::exchange;
@@ -245,39 +246,99 @@ fn teacher_token(s: &Arc<Shared>, sample: &Sample) {
     match sample.kind() {
         SampleKind::Put => {
             s.registry.arrived(name);
-            ask_announcement(s, name);
+            ask_announcement(s, name, 1);
         }
         SampleKind::Delete => s.registry.left(name),
     }
 }
 
-/// Asks a new teacher who it is; the registry routes to it once it has answered.
-fn ask_announcement(s: &Arc<Shared>, name: &str) {
+/// Asks a new teacher who it is (try number `attempt`); the registry routes to it once it has
+/// answered. A query that ends without its announcement (no queryable yet: a teacher may declare
+/// its token first; an error; a timeout) is asked again after a wait that doubles, up to
+/// `info_tries` times, each failure logged; then the broker says it gives up on the teacher.
+fn ask_announcement(s: &Arc<Shared>, name: &str, attempt: u32) {
     let Ok(key) = keys::teacher_info(name) else {
         return;
     };
-    let (s2, name2) = (s.clone(), name.to_string());
+    let asking = Asking {
+        shared: s.clone(),
+        name: name.to_string(),
+        attempt,
+        why: Mutex::new("no reply".into()),
+    };
     let r = s
         .session
         .get(&key)
         .timeout(s.config.info_timeout)
-        .callback(move |reply: Reply| match reply.result() {
-            Ok(sample) => match wire::decode(&sample.payload().to_bytes()) {
-                Ok(Message::TeacherAnnouncement(a)) => s2.registry.announced(&name2, a),
-                Ok(m) => s2.bad_frame(
-                    &format!("teacher {name2}'s announcement"),
-                    &exchange::message_name(&m),
-                ),
-                Err(e) => s2.bad_frame(&format!("teacher {name2}'s announcement"), &e),
-            },
-            Err(e) => tracing::warn!(
-                "teacher {name2}'s announcement: {}",
-                String::from_utf8_lossy(&e.payload().to_bytes())
-            ),
+        .callback(move |reply: Reply| {
+            let (s2, name2) = (&asking.shared, &asking.name);
+            let why = match reply.result() {
+                Ok(sample) => match wire::decode(&sample.payload().to_bytes()) {
+                    Ok(Message::TeacherAnnouncement(a)) => {
+                        s2.registry.announced(name2, a);
+                        return;
+                    }
+                    Ok(m) => {
+                        let m = exchange::message_name(&m);
+                        s2.bad_frame(&format!("teacher {name2}'s announcement"), &m);
+                        format!("it answered {m}")
+                    }
+                    Err(e) => {
+                        s2.bad_frame(&format!("teacher {name2}'s announcement"), &e);
+                        e.to_string()
+                    }
+                },
+                Err(e) => String::from_utf8_lossy(&e.payload().to_bytes()).into_owned(),
+            };
+            *asking.why.lock().unwrap_or_else(|p| p.into_inner()) = why;
         })
         .wait();
     if let Err(e) = r {
         tracing::warn!("asking teacher {name} for its announcement: {e}");
+    }
+}
+
+/// One announcement query, alive until zenoh ends it: then, if the teacher is still live and
+/// unannounced, the next try.
+struct Asking {
+    shared: Arc<Shared>,
+    name: String,
+    attempt: u32,
+    /// What the last reply was, if it was not the announcement.
+    why: Mutex<String>,
+}
+
+impl Drop for Asking {
+    fn drop(&mut self) {
+        let s = &self.shared;
+        if !s.registry.awaiting(&self.name) {
+            return;
+        }
+        let why = self.why.lock().unwrap_or_else(|p| p.into_inner()).clone();
+        let tries = s.config.info_tries;
+        if self.attempt >= tries {
+            tracing::warn!(
+                "teacher {}: no announcement after {tries} tries ({why}): not routed until its \
+                 token is declared again",
+                self.name
+            );
+            return;
+        }
+        let wait = FIRST_RETRY * 2u32.saturating_pow(self.attempt - 1);
+        tracing::info!(
+            "teacher {}: no announcement yet ({why}, try {} of {tries}): asking again in {} ms",
+            self.name,
+            self.attempt,
+            wait.as_millis()
+        );
+        let (s, name, next) = (s.clone(), self.name.clone(), self.attempt + 1);
+        // Not from zenoh's callback thread, which must not sleep.
+        std::thread::spawn(move || {
+            std::thread::sleep(wait);
+            if s.registry.awaiting(&name) {
+                ask_announcement(&s, &name, next);
+            }
+        });
     }
 }
 

@@ -1,5 +1,6 @@
 //! The teacher registry: who teaches which outcome spaces, kept from zenoh liveliness. A teacher
-//! that declares its token is asked for its announcement and routable as soon as it answers
+//! that declares its token is asked for its announcement (again, a bounded number of times, if
+//! it has not answered: the broker's `ask_announcement`) and routable as soon as it answers
 //! (milliseconds on loopback); one whose token goes (its process died, its session closed, or
 //! its lease ran out) is dropped at once.
 
@@ -28,10 +29,16 @@ impl Registry {
         self.teachers.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    /// A token appeared.
+    /// A token appeared: the teacher is not routed until its announcement comes.
     pub fn arrived(&self, name: &str) {
         self.lock().entry(name.to_string()).or_insert(None);
-        tracing::info!("teacher {name} is live");
+        tracing::info!("teacher {name}'s token appeared: asking for its announcement");
+    }
+
+    /// Whether the teacher's token is there and its announcement has not come (what an
+    /// announcement query retries on).
+    pub fn awaiting(&self, name: &str) -> bool {
+        matches!(self.lock().get(name), Some(None))
     }
 
     /// A token went.
@@ -47,6 +54,13 @@ impl Registry {
             return;
         }
         if let Some(e) = self.lock().get_mut(name) {
+            if e.is_none() {
+                tracing::info!(
+                    "teacher {name} is live: {:?} teacher of {:?}",
+                    a.kind,
+                    a.domains
+                );
+            }
             *e = Some(a);
         }
     }

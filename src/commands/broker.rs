@@ -16,6 +16,10 @@ pub struct Args {
     /// How long the registry waits for a new teacher's announcement (ms).
     #[arg(long, default_value_t = 1000)]
     info_timeout_ms: u64,
+    /// How many times it asks a new teacher for its announcement (waits of 0.1, 0.2, 0.4 s...
+    /// between tries) before it gives up and says so.
+    #[arg(long, default_value_t = 6)]
+    info_tries: u32,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -26,6 +30,7 @@ pub fn run(a: Args) -> Result<()> {
         store: a.out.join("datasets"),
         forward_timeout: Duration::from_millis(a.forward_timeout_ms),
         info_timeout: Duration::from_millis(a.info_timeout_ms),
+        info_tries: a.info_tries.max(1),
     };
     let b = broker::Broker::start(&session, config).context("starting the broker")?;
     net::ready(
