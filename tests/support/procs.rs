@@ -7,13 +7,24 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-/// A TCP port free on 127.0.0.1 now (bound then released).
+/// A TCP port free on 127.0.0.1 now (bound then released), never one this test process has
+/// handed out before: the tests of one binary run in parallel, and a port released here may be
+/// given again before the process it was meant for binds it. (A port taken meanwhile by
+/// another program is still possible: issue 16, item 11.)
 pub fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
+    static GIVEN: std::sync::Mutex<Vec<u16>> = std::sync::Mutex::new(Vec::new());
+    let mut given = GIVEN.lock().unwrap_or_else(|p| p.into_inner());
+    loop {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        if !given.contains(&port) {
+            given.push(port);
+            return port;
+        }
+    }
 }
 
 pub fn endpoint(port: u16) -> String {
