@@ -196,3 +196,26 @@ proptest! {
         }
     }
 }
+
+/// The fuzz job's first find (docs/reliability.md; issue 16, item 10): a planar setup with
+/// `robot.joints = 4294967296` made the process allocate 32 GiB and abort. It is refused, with
+/// the file and the field named.
+#[test]
+fn a_setup_with_four_billion_joints_is_refused_not_an_abort() {
+    let shipped = std::fs::read_to_string(configs().join("setups/planar-arm.toml")).unwrap();
+    assert!(shipped.contains("joints = 7\n"));
+    let dir = std::env::temp_dir().join(format!("sgim-joints-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("planar-arm.toml");
+    std::fs::write(
+        &file,
+        shipped.replace("joints = 7\n", "joints = 4294967296\n"),
+    )
+    .unwrap();
+    let e = Setup::load(&file).err().expect("refused").to_string();
+    assert!(
+        e.contains("robot.joints") && e.contains("planar-arm.toml"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
