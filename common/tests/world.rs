@@ -212,7 +212,10 @@ fn a_setup_with_four_billion_joints_is_refused_not_an_abort() {
         shipped.replace("joints = 7\n", "joints = 4294967296\n"),
     )
     .unwrap();
-    let e = Setup::load(&file).err().expect("refused").to_string();
+    let e = match Setup::load(&file) {
+        Ok(_) => panic!("a setup of 4,294,967,296 joints was accepted"),
+        Err(e) => e.to_string(),
+    };
     assert!(
         e.contains("robot.joints") && e.contains("planar-arm.toml"),
         "{e}"
