@@ -173,6 +173,41 @@ fn a_teacher_started_during_a_run_is_found_and_used() {
     assert_eq!(answered("ProceduralTeacher2"), 0, "it never came");
 }
 
+/// The `info` queryable of a teacher served by the test's own session: a procedural teacher of
+/// omega1 named `name`.
+fn announce_omega1(s: &zenoh::Session, name: &'static str) -> zenoh::query::Queryable<()> {
+    use common::teacher::TeacherKind;
+    use common::wire::TeacherAnnouncement;
+    s.declare_queryable(format!("sgim/teachers/{name}/info"))
+        .callback(move |q| {
+            let a = TeacherAnnouncement {
+                name: name.into(),
+                kind: TeacherKind::Procedure,
+                domains: vec![Space::Omega1],
+            };
+            let m = wire::encode(&Message::TeacherAnnouncement(a)).unwrap();
+            q.reply(q.key_expr().clone(), m).wait().unwrap();
+        })
+        .wait()
+        .unwrap()
+}
+
+/// What such a teacher demonstrates for an omega1 goal: push the first object to the goal,
+/// then touch the goal (omega1 through omega0).
+fn omega1_procedure(r: &DemoRequest, teacher: &str) -> Message {
+    use common::wire::{DemoBody, DemoReply};
+    Message::DemoReply(DemoReply {
+        request_id: r.request_id,
+        teacher: teacher.into(),
+        space: r.space,
+        outcome: r.goal.clone(),
+        demo: DemoBody::Procedure {
+            spaces: [Space::Omega0, Space::Omega0],
+            subgoals: [vec![0.25, -0.10], r.goal.clone()],
+        },
+    })
+}
+
 /// Sends a raw frame to a queryable and decodes the first reply.
 fn raw_ask(s: &zenoh::Session, key: &str, frame: Vec<u8>) -> Message {
     let replies = s
@@ -336,29 +371,11 @@ fn bad_frames_get_error_replies_and_every_process_keeps_serving() {
 /// uses its demonstrations.
 #[test]
 fn a_new_kind_of_teacher_process_joins_the_fleet() {
-    use common::teacher::TeacherKind;
-    use common::wire::{DemoBody, DemoReply, TeacherAnnouncement};
     let dir = Scratch::new("fleet-extra");
     let ep = endpoint(free_port());
     let _b = broker_with(&dir, &ep, &PATIENT_BROKER);
     let s = session(&ep);
-    let reply = |q: &zenoh::query::Query, m: &Message| {
-        q.reply(q.key_expr().clone(), wire::encode(m).unwrap())
-            .wait()
-            .unwrap();
-    };
-    let _info = s
-        .declare_queryable("sgim/teachers/MyTeacher/info")
-        .callback(move |q| {
-            let a = TeacherAnnouncement {
-                name: "MyTeacher".into(),
-                kind: TeacherKind::Procedure,
-                domains: vec![Space::Omega1],
-            };
-            reply(&q, &Message::TeacherAnnouncement(a))
-        })
-        .wait()
-        .unwrap();
+    let _info = announce_omega1(&s, "MyTeacher");
     let served = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let count = served.clone();
     let _demo = s
@@ -368,18 +385,8 @@ fn a_new_kind_of_teacher_process_joins_the_fleet() {
                 panic!("the broker forwards requests as they came");
             };
             count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-            // Push the first object to the goal, then touch the goal: omega1 through omega0.
-            let m = Message::DemoReply(DemoReply {
-                request_id: r.request_id,
-                teacher: "MyTeacher".into(),
-                space: r.space,
-                outcome: r.goal.clone(),
-                demo: DemoBody::Procedure {
-                    spaces: [Space::Omega0, Space::Omega0],
-                    subgoals: [vec![0.25, -0.10], r.goal.clone()],
-                },
-            });
-            reply(&q, &m)
+            let m = wire::encode(&omega1_procedure(&r, "MyTeacher")).unwrap();
+            q.reply(q.key_expr().clone(), m).wait().unwrap();
         })
         .wait()
         .unwrap();
@@ -645,25 +652,11 @@ fn a_new_run_under_an_old_name_is_refused_and_the_old_dataset_kept() {
 /// which was passed on as Internal), counted in the broker's timeouts.
 #[test]
 fn a_teacher_too_slow_for_the_broker_is_a_timeout() {
-    use common::teacher::TeacherKind;
-    use common::wire::{DemoBody, DemoReply, TeacherAnnouncement};
     let dir = Scratch::new("fleet-slow");
     let ep = endpoint(free_port());
     let mut b = broker_with(&dir, &ep, &["--forward-timeout-ms", "100"]);
     let s = session(&ep);
-    let _info = s
-        .declare_queryable("sgim/teachers/Slow/info")
-        .callback(|q| {
-            let a = TeacherAnnouncement {
-                name: "Slow".into(),
-                kind: TeacherKind::Procedure,
-                domains: vec![Space::Omega1],
-            };
-            let m = wire::encode(&Message::TeacherAnnouncement(a)).unwrap();
-            q.reply(q.key_expr().clone(), m).wait().unwrap();
-        })
-        .wait()
-        .unwrap();
+    let _info = announce_omega1(&s, "Slow");
     let _demo = s
         .declare_queryable("sgim/teachers/Slow/demo")
         .callback(|q| {
@@ -674,19 +667,8 @@ fn a_teacher_too_slow_for_the_broker_is_a_timeout() {
                 else {
                     return;
                 };
-                let m = Message::DemoReply(DemoReply {
-                    request_id: r.request_id,
-                    teacher: "Slow".into(),
-                    space: r.space,
-                    outcome: r.goal.clone(),
-                    demo: DemoBody::Procedure {
-                        spaces: [Space::Omega0, Space::Omega0],
-                        subgoals: [vec![0.25, -0.10], r.goal.clone()],
-                    },
-                });
-                let _ = q
-                    .reply(q.key_expr().clone(), wire::encode(&m).unwrap())
-                    .wait();
+                let m = wire::encode(&omega1_procedure(&r, "Slow")).unwrap();
+                let _ = q.reply(q.key_expr().clone(), m).wait();
             });
         })
         .wait()
@@ -724,8 +706,6 @@ fn a_teacher_too_slow_for_the_broker_is_a_timeout() {
 /// routed once they are there (the broker asks again for its announcement, and says so).
 #[test]
 fn a_teacher_that_declares_its_token_first_is_routed() {
-    use common::teacher::TeacherKind;
-    use common::wire::TeacherAnnouncement;
     let dir = Scratch::new("fleet-token-first");
     let ep = endpoint(free_port());
     let mut b = broker(&dir, &ep);
@@ -737,19 +717,7 @@ fn a_teacher_that_declares_its_token_first_is_routed() {
         .unwrap();
     // The broker's first query found nothing to answer it.
     b.wait_log("teacher Early: no announcement yet", READY);
-    let _info = s
-        .declare_queryable("sgim/teachers/Early/info")
-        .callback(|q| {
-            let a = TeacherAnnouncement {
-                name: "Early".into(),
-                kind: TeacherKind::Procedure,
-                domains: vec![Space::Omega1],
-            };
-            let m = wire::encode(&Message::TeacherAnnouncement(a)).unwrap();
-            q.reply(q.key_expr().clone(), m).wait().unwrap();
-        })
-        .wait()
-        .unwrap();
+    let _info = announce_omega1(&s, "Early");
     wait_registry(&s, |l| l == ["Early".to_string()], Duration::from_secs(10));
     b.wait_log("teacher Early is live", READY);
     assert!(b.terminate(READY), "broker:\n{}", b.log_text());

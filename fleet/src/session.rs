@@ -37,8 +37,11 @@ pub const BUILT_IN: [(&str, &str); 2] = [
 pub enum Source {
     /// A json5 file, read when the session opens.
     File(PathBuf),
-    /// One of [`BUILT_IN`], by its path in the repository.
-    BuiltIn(&'static str),
+    /// One of [`BUILT_IN`]: its path in the repository and its text.
+    BuiltIn {
+        name: &'static str,
+        text: &'static str,
+    },
 }
 
 impl Source {
@@ -47,14 +50,14 @@ impl Source {
         BUILT_IN
             .iter()
             .find(|(n, _)| *n == name)
-            .map(|(n, _)| Source::BuiltIn(n))
+            .map(|&(name, text)| Source::BuiltIn { name, text })
     }
 
     /// How errors name it.
     pub fn name(&self) -> PathBuf {
         match self {
             Source::File(p) => p.clone(),
-            Source::BuiltIn(n) => PathBuf::from(format!("{n} (built in)")),
+            Source::BuiltIn { name, .. } => PathBuf::from(format!("{name} (built in)")),
         }
     }
 
@@ -71,11 +74,7 @@ impl Source {
                 common::config::read_text_limited(file, common::config::MAX_CONFIG_BYTES)
                     .map_err(|e| bad(format!("cannot read: {e}")))
             }
-            Source::BuiltIn(n) => BUILT_IN
-                .iter()
-                .find(|(name, _)| name == n)
-                .map(|(_, text)| text.to_string())
-                .ok_or_else(|| bad("no such built-in configuration".into())),
+            Source::BuiltIn { text, .. } => Ok(text.to_string()),
         }
     }
 }

@@ -58,38 +58,31 @@ pub struct TeacherShare {
 /// The teacher shares of every algorithm that imitates, in the order of the algorithms, then
 /// of the spaces, then of the teachers' names.
 pub fn teacher_shares(data: &Data) -> Vec<TeacherShare> {
-    let mut counts: BTreeMap<(usize, usize, &str), (usize, usize)> = BTreeMap::new();
+    // Keyed by the algorithm's and the space's places in `data` first, for the order.
     let pos = |v: &[String], x: &str| v.iter().position(|y| y == x).unwrap_or(v.len());
+    // (algorithm's place, space's place, algorithm, space, teacher) -> (choices, unanswered)
+    type Key<'a> = (usize, usize, &'a str, &'a str, &'a str);
+    let mut counts: BTreeMap<Key, (usize, usize)> = BTreeMap::new();
+    let mut totals: BTreeMap<(&str, &str), usize> = BTreeMap::new();
     for c in &data.choices {
         if let Some(t) = c.teacher() {
-            let key = (
-                pos(&data.algorithms, &c.algorithm),
-                pos(&data.spaces, &c.space),
-                t,
-            );
+            let (a, s) = (c.algorithm.as_str(), c.space.as_str());
+            let key = (pos(&data.algorithms, a), pos(&data.spaces, s), a, s, t);
             let e = counts.entry(key).or_default();
             e.0 += 1;
             e.1 += usize::from(!c.unanswered.is_empty());
+            *totals.entry((a, s)).or_default() += 1;
         }
     }
-    let mut totals: BTreeMap<(usize, usize), usize> = BTreeMap::new();
-    for ((a, s, _), (n, _)) in &counts {
-        *totals.entry((*a, *s)).or_default() += n;
-    }
-    let name =
-        |v: &[String], i: usize, fallback: &str| v.get(i).cloned().unwrap_or(fallback.into());
     counts
-        .iter()
-        .map(|(&(a, s, t), &(n, unanswered))| {
-            let first = data.choices.iter().find(|c| c.teacher() == Some(t));
-            TeacherShare {
-                algorithm: name(&data.algorithms, a, first.map_or("", |c| &c.algorithm)),
-                space: name(&data.spaces, s, first.map_or("", |c| &c.space)),
-                teacher: t.to_string(),
-                choices: n,
-                share: n as f64 / totals[&(a, s)] as f64,
-                unanswered,
-            }
+        .into_iter()
+        .map(|((_, _, a, s, t), (n, unanswered))| TeacherShare {
+            algorithm: a.to_string(),
+            space: s.to_string(),
+            teacher: t.to_string(),
+            choices: n,
+            share: n as f64 / totals[&(a, s)] as f64,
+            unanswered,
         })
         .collect()
 }
