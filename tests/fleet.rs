@@ -455,6 +455,104 @@ fn a_new_kind_of_teacher_process_joins_the_fleet() {
     );
 }
 
+/// A teacher whose procedures lead off the table: the agent refuses every such answer, counts
+/// it as the teacher's failure and says why in its log, rate-limited (docs/protocol.md,
+/// "Outcome spaces").
+#[test]
+fn answers_outside_a_space_are_refused_and_logged() {
+    let dir = Scratch::new("fleet-far");
+    let ep = endpoint(free_port());
+    let _b = broker_with(&dir, &ep, &PATIENT_BROKER);
+    let s = session(&ep);
+    let _info = announce_omega1(&s, "FarTeacher");
+    let served = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let count = served.clone();
+    let _demo = s
+        .declare_queryable("sgim/teachers/FarTeacher/demo")
+        .callback(move |q| {
+            let Ok(Message::DemoRequest(r)) = wire::decode(&q.payload().unwrap().to_bytes()) else {
+                panic!("the broker forwards requests as they came");
+            };
+            let n = count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            let mut m = omega1_procedure(&r, "FarTeacher");
+            if let Message::DemoReply(d) = &mut m {
+                if let common::wire::DemoBody::Procedure { subgoals, .. } = &mut d.demo {
+                    subgoals[(n % 2) as usize] = if n.is_multiple_of(3) {
+                        vec![50.0, -50.0]
+                    } else {
+                        vec![1e6, 1e6]
+                    };
+                }
+            }
+            let m = wire::encode(&m).unwrap();
+            q.reply(q.key_expr().clone(), m).wait().unwrap();
+        })
+        .wait()
+        .unwrap();
+    let _token = s
+        .liveliness()
+        .declare_token("sgim/teachers/FarTeacher")
+        .wait()
+        .unwrap();
+    wait_registry(
+        &s,
+        |l| l == ["FarTeacher".to_string()],
+        Duration::from_secs(5),
+    );
+    let mut a = Proc::start(
+        "agent",
+        &dir.0,
+        &[
+            "agent",
+            "--name",
+            "right",
+            "--setup",
+            SIMULATION,
+            "--algorithm",
+            "SGIM-PB",
+            "--iterations",
+            "3000",
+            "--seed",
+            "4",
+            "--out",
+            &dir.path("right"),
+            "--connect",
+            &ep,
+            "--no-record",
+            "--extra-teacher",
+            "FarTeacher:procedure:omega1",
+            PATIENT_AGENT[0],
+            PATIENT_AGENT[1],
+        ],
+    );
+    a.wait_ready(READY);
+    assert!(
+        a.wait_exit(Duration::from_secs(120)),
+        "agent:\n{}",
+        a.log_text()
+    );
+    let summary = json(&dir.0.join("right/summary.json"));
+    let served = served.load(std::sync::atomic::Ordering::Relaxed);
+    let failed = summary["teacher_failures"]["FarTeacher"]
+        .as_u64()
+        .unwrap_or(0);
+    assert!(served > 1, "{summary}");
+    assert_eq!(
+        failed, served,
+        "every answer off the table refused: {summary}"
+    );
+    let log = a.log_text();
+    let warned = log
+        .lines()
+        .filter(|l| l.contains("WARN") && l.contains("FarTeacher") && l.contains("outside omega0"))
+        .count();
+    assert!(warned >= 1, "the refusal is logged:\n{log}");
+    assert!(
+        warned < served as usize,
+        "rate-limited: {warned} warnings for {served} answers"
+    );
+}
+
 /// The Teachers baseline preloads every action teacher's repertoire: through the network, from
 /// the teacher processes, it is the one-process baseline bit for bit.
 #[test]

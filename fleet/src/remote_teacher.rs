@@ -5,6 +5,7 @@
 //! alone and credits the teacher no interest.
 
 use crate::exchange;
+use common::outcome::Bounds;
 use common::teacher::{check_request, Demo, Teacher, TeacherError, TeacherInfo};
 use common::wire::{keys, DemoRequest, Message};
 use common::{Space, World};
@@ -37,6 +38,22 @@ impl Default for Timeouts {
             repertoire: Duration::from_secs(2),
         }
     }
+}
+
+/// A teacher's failed requests are logged at most once per this interval (the first at once,
+/// then one line with the number left unsaid): a teacher that answers garbage at every request
+/// must not flood the log, nor go unnoticed.
+pub const COMPLAIN_EVERY: Duration = Duration::from_secs(10);
+
+/// How far (normalised) a demonstration's outcome or subgoal may lie beyond its space's bounds
+/// (docs/protocol.md, "Outcome spaces") before it is refused: rounding only.
+const RANGE_SLACK: f64 = 1e-9;
+
+/// The failed requests of one teacher since its last warning.
+#[derive(Debug, Default)]
+struct Complaints {
+    last: Option<Instant>,
+    unsaid: u64,
 }
 
 /// What a learner's remote requests did, over all its remote teachers.
@@ -87,11 +104,13 @@ pub struct RemoteTeacher {
     /// The session of demonstration requests (low-latency: small frames only).
     requests: Session,
     learner: String,
-    spaces: Vec<Space>,
+    /// The learner's spaces and their bounds, which answers must fit.
+    spaces: Vec<(Space, Bounds)>,
     primitive_dim: usize,
     timeouts: Timeouts,
     next_id: AtomicU64,
     stats: Arc<RequestStats>,
+    complaints: Mutex<Complaints>,
     /// Declared once on the broker's demo key; `None` if it could not be (asked plainly then).
     querier: Option<zenoh::query::Querier<'static>>,
 }
@@ -122,11 +141,16 @@ impl RemoteTeacher {
             session,
             requests,
             learner: learner.to_string(),
-            spaces: world.spaces().to_vec(),
+            spaces: world
+                .spaces()
+                .iter()
+                .map(|s| (*s, world.bounds(*s)))
+                .collect(),
             primitive_dim: world.primitive_dim(),
             timeouts,
             next_id: AtomicU64::new(1),
             stats,
+            complaints: Mutex::default(),
         }
     }
 
@@ -137,8 +161,30 @@ impl RemoteTeacher {
         }
     }
 
-    /// A demo that this learner's world can carry out.
+    /// A demo that this learner's world can carry out, whose outcome and subgoals lie within
+    /// their spaces' ranges.
     fn fits(&self, d: &Demo) -> Result<(), String> {
+        let within = |what: &str, s: Space, x: &[f64]| -> Result<(), String> {
+            let Some((_, b)) = self.spaces.iter().find(|(t, _)| *t == s) else {
+                return Err(format!("{what} in {s}, which this setup lacks"));
+            };
+            if x.len() != s.dims() {
+                return Err(format!(
+                    "{what} in {s} of {} values, not {}",
+                    x.len(),
+                    s.dims()
+                ));
+            }
+            if !b.contains(x, RANGE_SLACK) {
+                return Err(format!(
+                    "{what} {x:?} outside {s}'s range {:?}..{:?}",
+                    &b.low[..s.dims()],
+                    &b.high[..s.dims()]
+                ));
+            }
+            Ok(())
+        };
+        within("an outcome", d.space(), d.outcome())?;
         match d {
             Demo::Action { action, .. } if action.dim() != self.primitive_dim => Err(format!(
                 "primitives of {} parameters, this robot's have {}",
@@ -146,13 +192,30 @@ impl RemoteTeacher {
                 self.primitive_dim
             )),
             Demo::Procedure { procedure, .. } => {
-                match procedure.spaces.iter().find(|s| !self.spaces.contains(s)) {
-                    Some(s) => Err(format!("a procedure through {s}, which this setup lacks")),
-                    None => Ok(()),
+                for (s, g) in procedure.spaces.iter().zip(&procedure.subgoals) {
+                    within("a subgoal", *s, g)?;
                 }
+                Ok(())
             }
             _ => Ok(()),
         }
+    }
+
+    /// Logs a failed request: at once the first time, then at most every [`COMPLAIN_EVERY`].
+    fn complain(&self, e: &TeacherError) {
+        let mut c = self.complaints.lock().unwrap_or_else(|p| p.into_inner());
+        if c.last.is_some_and(|t| t.elapsed() < COMPLAIN_EVERY) {
+            c.unsaid += 1;
+            return;
+        }
+        match std::mem::take(&mut c.unsaid) {
+            0 => tracing::warn!("{e}"),
+            n => tracing::warn!(
+                "{e} (and {n} more failed requests to it in the last {} s)",
+                COMPLAIN_EVERY.as_secs()
+            ),
+        }
+        c.last = Some(Instant::now());
     }
 
     fn ask(&self, space: Space, goal: &[f64]) -> Result<Demo, TeacherError> {
@@ -206,7 +269,7 @@ impl Teacher for RemoteTeacher {
             t.elapsed().as_micros().min(u64::MAX as u128) as u64,
         );
         if let Err(e) = &r {
-            tracing::debug!("{e}");
+            self.complain(e);
         }
         r
     }
