@@ -820,3 +820,86 @@ fn a_teacher_that_declares_its_token_first_is_routed() {
     b.wait_log("teacher Early is live", READY);
     assert!(b.terminate(READY), "broker:\n{}", b.log_text());
 }
+
+/// Issue 16, item 2: of two experts of omega1, one answers garbage. A request that names no
+/// teacher goes on to the other when one fails it, and a teacher that keeps failing leaves the
+/// round robin (docs/fleet.md, "Failing teachers").
+#[test]
+fn a_failing_teacher_does_not_fail_requests() {
+    let dir = Scratch::new("fleet-failover");
+    let ep = endpoint(free_port());
+    let mut b = broker_with(&dir, &ep, &PATIENT_BROKER);
+    let s = session(&ep);
+    let _good_info = announce_omega1(&s, "Good");
+    let _bad_info = announce_omega1(&s, "Bad");
+    let _good = s
+        .declare_queryable("sgim/teachers/Good/demo")
+        .callback(|q| {
+            let Ok(Message::DemoRequest(r)) = wire::decode(&q.payload().unwrap().to_bytes()) else {
+                return;
+            };
+            let m = wire::encode(&omega1_procedure(&r, "Good")).unwrap();
+            q.reply(q.key_expr().clone(), m).wait().unwrap();
+        })
+        .wait()
+        .unwrap();
+    let bad_served = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let count = bad_served.clone();
+    let _bad = s
+        .declare_queryable("sgim/teachers/Bad/demo")
+        .callback(move |q| {
+            count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            q.reply(q.key_expr().clone(), b"not a frame".to_vec())
+                .wait()
+                .unwrap();
+        })
+        .wait()
+        .unwrap();
+    let _tokens: Vec<_> = ["Good", "Bad"]
+        .iter()
+        .map(|n| {
+            s.liveliness()
+                .declare_token(format!("sgim/teachers/{n}"))
+                .wait()
+                .unwrap()
+        })
+        .collect();
+    wait_registry(
+        &s,
+        |l| l == ["Bad".to_string(), "Good".to_string()],
+        Duration::from_secs(5),
+    );
+    let asked = 30;
+    for id in 0..asked {
+        let ask = wire::encode(&Message::DemoRequest(DemoRequest {
+            request_id: id,
+            learner: "L".into(),
+            space: Space::Omega1,
+            goal: vec![0.3, -0.1],
+            kind: None,
+            teacher: None,
+        }))
+        .unwrap();
+        match raw_ask(&s, &keys::broker_demo(), ask) {
+            Message::DemoReply(r) => {
+                assert_eq!((r.request_id, r.teacher.as_str()), (id, "Good"));
+            }
+            other => panic!("request {id}: expected Good's answer, got {other:?}"),
+        }
+    }
+    let bad = bad_served.load(std::sync::atomic::Ordering::Relaxed);
+    assert!(
+        (1..=3).contains(&bad),
+        "benched after 3 failures in a row (5 s), Bad was asked {bad} times"
+    );
+    assert!(b.terminate(READY), "broker:\n{}", b.log_text());
+    assert!(
+        b.log_text()
+            .contains("teacher Bad failed 3 requests in a row"),
+        "{}",
+        b.log_text()
+    );
+    let summary = json(&dir.0.join("broker/summary.json"));
+    assert_eq!(summary["failovers"], bad, "{summary}");
+    assert_eq!(summary["answered"], asked, "{summary}");
+}

@@ -171,6 +171,7 @@ fn serve(role: &str) {
                         forward_timeout: Duration::from_millis(150),
                         info_timeout: Duration::from_secs(1),
                         info_tries: 6,
+                        bench: Default::default(),
                     },
                 )
                 .unwrap(),

@@ -15,6 +15,8 @@ pub struct BrokerConfig {
     /// on it (a teacher may declare its token before its queryables); the waits between tries
     /// double from [`FIRST_RETRY`].
     pub info_tries: u32,
+    /// When a failing teacher leaves the round robin, and for how long.
+    pub bench: crate::registry::Bench,
 }
 
 /// The wait before the second announcement query; each further one waits twice as long.

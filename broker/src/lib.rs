@@ -62,6 +62,8 @@ pub struct BrokerStats {
     pub answered: u64,
     pub teacher_errors: u64,
     pub timeouts: u64,
+    /// Requests that named no teacher, sent on to another expert after one failed them.
+    pub failovers: u64,
     pub no_teacher: u64,
     pub live_answered: u64,
     pub dataset_queries: u64,
@@ -96,11 +98,12 @@ impl Broker {
             .name("broker-out".into())
             .spawn(move || send_outgoing(&s2, out_rx))
             .map_err(|e| BrokerError::zenoh("starting the output thread", e))?;
+        let registry = Registry::new(config.bench);
         let shared = Arc::new(Shared {
             session: session.clone(),
             config,
             out: Mutex::new(out),
-            registry: Registry::default(),
+            registry,
             store: Mutex::new(store),
             counters: Counters::default(),
             queriers: Mutex::default(),
@@ -200,6 +203,7 @@ impl Broker {
             answered: get(&c.answered),
             teacher_errors: get(&c.teacher_errors),
             timeouts: get(&c.timeouts),
+            failovers: get(&c.failovers),
             no_teacher: get(&c.no_teacher),
             live_answered: get(&c.live_answered),
             dataset_queries: get(&c.dataset_queries),
@@ -222,6 +226,7 @@ fn send_outgoing(session: &Session, queue: mpsc::Receiver<Outgoing>) {
     for o in queue {
         match o {
             Outgoing::Reply(q, m) => router::demo_reply(&q, &m),
+            Outgoing::Forward(f) => router::forward(f),
             Outgoing::Put(key, m) => {
                 let sent = wire::encode(&m).map_err(|e| e.to_string()).and_then(|f| {
                     session

@@ -3,17 +3,52 @@
 //! it has not answered: the broker's `ask_announcement`) and routable as soon as it answers
 //! (milliseconds on loopback); one whose token goes (its process died, its session closed, or
 //! its lease ran out) is dropped at once.
+//!
+//! A request that names no teacher goes round robin over the live experts of its space; a
+//! teacher that fails [`Bench::after`] requests in a row (a bad answer, an error of its own, no
+//! answer in time) is benched: left out of the round robin for [`Bench::time`], unless no other
+//! expert is live. After that it is routed again, and its first answer puts it back for good
+//! (one more failure benches it again at once).
 
 use common::teacher::TeacherKind;
 use common::wire::{keys, DemoRequest, ErrorCode, TeacherAnnouncement};
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// When a failing teacher is left out of the round robin (`sgim broker --bench-after`,
+/// `--bench-ms`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Bench {
+    /// Failed requests in a row that bench a teacher.
+    pub after: u32,
+    /// How long it stays benched.
+    pub time: Duration,
+}
+
+impl Default for Bench {
+    fn default() -> Self {
+        Bench {
+            after: 3,
+            time: Duration::from_secs(5),
+        }
+    }
+}
+
+/// How a teacher's requests have gone lately.
+#[derive(Debug, Default)]
+struct Health {
+    failures_in_a_row: u32,
+    benched_until: Option<Instant>,
+}
 
 #[derive(Debug, Default)]
 pub struct Registry {
     /// Live teachers by name; `None` until the announcement has come.
     teachers: Mutex<BTreeMap<String, Option<TeacherAnnouncement>>>,
+    health: Mutex<BTreeMap<String, Health>>,
+    bench: Bench,
     next: AtomicUsize,
 }
 
@@ -25,6 +60,51 @@ pub fn name_of_token(key: &str) -> Option<&str> {
 }
 
 impl Registry {
+    pub fn new(bench: Bench) -> Registry {
+        Registry {
+            bench,
+            ..Registry::default()
+        }
+    }
+
+    fn health(&self) -> std::sync::MutexGuard<'_, BTreeMap<String, Health>> {
+        self.health.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Whether the teacher is benched now.
+    fn benched(&self, name: &str, now: Instant) -> bool {
+        self.health()
+            .get(name)
+            .and_then(|h| h.benched_until)
+            .is_some_and(|t| now < t)
+    }
+
+    /// How a forwarded request went: an answer puts the teacher back in the round robin, a
+    /// failure counts toward benching it.
+    pub fn report(&self, name: &str, answered: bool) {
+        let mut all = self.health();
+        let h = all.entry(name.to_string()).or_default();
+        if answered {
+            if h.benched_until.take().is_some() {
+                tracing::info!("teacher {name} answers again: back in the round robin");
+            }
+            h.failures_in_a_row = 0;
+            return;
+        }
+        h.failures_in_a_row += 1;
+        let now = Instant::now();
+        let due = h.benched_until.is_none_or(|t| now >= t);
+        if h.failures_in_a_row >= self.bench.after && due {
+            h.benched_until = Some(now + self.bench.time);
+            tracing::warn!(
+                "teacher {name} failed {} requests in a row: left out of the round robin for {} ms \
+                 (unless no other expert is live), then tried again",
+                h.failures_in_a_row,
+                self.bench.time.as_millis()
+            );
+        }
+    }
+
     fn lock(&self) -> std::sync::MutexGuard<'_, BTreeMap<String, Option<TeacherAnnouncement>>> {
         self.teachers.lock().unwrap_or_else(|p| p.into_inner())
     }
@@ -44,6 +124,7 @@ impl Registry {
     /// A token went.
     pub fn left(&self, name: &str) {
         self.lock().remove(name);
+        self.health().remove(name);
         tracing::info!("teacher {name} left");
     }
 
@@ -71,8 +152,9 @@ impl Registry {
     }
 
     /// The teacher a request goes to: the named one, or in turn each live expert of its space
-    /// (and kind, if given).
-    pub fn route(&self, r: &DemoRequest) -> Result<String, (ErrorCode, String)> {
+    /// (and kind, if given) but those in `tried` (they failed this request already), the benched
+    /// ones only when every other has been tried or is benched too.
+    pub fn route(&self, r: &DemoRequest, tried: &[String]) -> Result<String, (ErrorCode, String)> {
         let teachers = self.lock();
         let kind_ok = |k: TeacherKind| r.kind.is_none_or(|want| want == k);
         if let Some(name) = &r.teacher {
@@ -94,6 +176,7 @@ impl Registry {
             .filter_map(|(n, a)| a.as_ref().map(|a| (n, a)))
             .filter(|(_, a)| kind_ok(a.kind) && a.domains.contains(&r.space))
             .map(|(n, _)| n)
+            .filter(|n| !tried.contains(n))
             .collect();
         if experts.is_empty() {
             return Err((
@@ -101,7 +184,14 @@ impl Registry {
                 format!("no live teacher of {} ({:?})", r.space, r.kind),
             ));
         }
-        let i = self.next.fetch_add(1, Ordering::Relaxed) % experts.len();
-        Ok(experts[i].clone())
+        let now = Instant::now();
+        let fit: Vec<&String> = experts
+            .iter()
+            .copied()
+            .filter(|n| !self.benched(n, now))
+            .collect();
+        let choice = if fit.is_empty() { &experts } else { &fit };
+        let i = self.next.fetch_add(1, Ordering::Relaxed) % choice.len();
+        Ok(choice[i].clone())
     }
 }

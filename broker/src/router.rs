@@ -1,7 +1,10 @@
 //! The router of demonstration requests: a learner's request on the broker's demo key goes to the
 //! live-transfer teacher, or to the teacher the registry picks as a get whose reply callback
 //! answers the learner; the get's end without a reply (the teacher's timeout) answers
-//! `Error Timeout`.
+//! `Error Timeout`. A request that names no teacher and that its teacher fails quickly (a bad
+//! answer or an error of its own, within half the forward timeout) goes on to the next expert
+//! not tried yet; every outcome is reported to the registry, which benches teachers that keep
+//! failing ([`crate::registry`]).
 
 use crate::live;
 use crate::state::{Outgoing, Shared};
@@ -9,6 +12,7 @@ use common::wire::{self, keys, DemoRequest, ErrorCode, Message, LIVE_TRANSFER_TE
 use fleet::exchange;
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
+use std::time::Instant;
 use zenoh::query::{Query, Reply};
 use zenoh::Wait;
 
@@ -51,23 +55,59 @@ pub(crate) fn route(s: &Arc<Shared>, q: Query) {
         };
         return demo_reply(&q, &m);
     }
-    let teacher = match s.registry.route(&r) {
+    let frame = q
+        .payload()
+        .map(|p| p.to_bytes().to_vec())
+        .unwrap_or_default();
+    forward(Forward {
+        shared: s.clone(),
+        query: q,
+        request: r,
+        frame,
+        tried: Vec::new(),
+        failure: None,
+    });
+}
+
+/// A request on its way to a teacher: the first, or the next after `tried` failed it.
+pub(crate) struct Forward {
+    shared: Arc<Shared>,
+    query: Query,
+    request: DemoRequest,
+    /// The request's frame as the learner sent it (forwarded unchanged).
+    frame: Vec<u8>,
+    tried: Vec<String>,
+    /// What the last of them answered: the answer when no expert is left to ask.
+    failure: Option<Message>,
+}
+
+/// Sends a request to the teacher the registry picks, or answers why there is none.
+pub(crate) fn forward(f: Forward) {
+    let s = f.shared;
+    let teacher = match s.registry.route(&f.request, &f.tried) {
         Ok(t) => t,
         Err((code, msg)) => {
-            s.counters.no_teacher.fetch_add(1, Ordering::Relaxed);
-            return demo_reply(&q, &exchange::refusal(r.request_id, code, msg));
+            let m = match f.failure {
+                // Every expert failed this request: the last one's answer says why.
+                Some(m) => m,
+                None => {
+                    s.counters.no_teacher.fetch_add(1, Ordering::Relaxed);
+                    exchange::refusal(f.request.request_id, code, msg)
+                }
+            };
+            return demo_reply(&f.query, &m);
         }
     };
     let Ok(key) = keys::teacher_demo(&teacher) else {
         return;
     };
-    let frame = q
-        .payload()
-        .map(|p| p.to_bytes().to_vec())
-        .unwrap_or_default();
+    let frame = f.frame.clone();
     let pending = Pending {
-        query: Mutex::new(Some(q)),
-        request_id: r.request_id,
+        query: Mutex::new(Some(f.query)),
+        request: f.request,
+        frame: f.frame,
+        tried: f.tried,
+        sent: Instant::now(),
         teacher,
         shared: s.clone(),
     };
@@ -113,9 +153,24 @@ pub(crate) fn route(s: &Arc<Shared>, q: Query) {
 /// A learner's query forwarded to a teacher, waiting for its answer.
 struct Pending {
     query: Mutex<Option<Query>>,
-    request_id: u64,
+    request: DemoRequest,
+    frame: Vec<u8>,
+    /// The teachers that failed this request before this one.
+    tried: Vec<String>,
+    sent: Instant,
     teacher: String,
     shared: Arc<Shared>,
+}
+
+/// What a teacher's reply was.
+enum Answer {
+    /// Its demonstration, or an error of the request's own (a bad goal): passed on.
+    Given(Message),
+    /// A failure of the teacher (a bad answer, an error of its own): passed on unless another
+    /// expert can be asked.
+    Failed(Message),
+    /// No answer in time.
+    Late,
 }
 
 impl Pending {
@@ -125,61 +180,94 @@ impl Pending {
 
     fn answer(&self, reply: Reply) {
         let Some(q) = self.take() else { return };
-        let c = &self.shared.counters;
-        let m = match reply.result() {
+        let s = &self.shared;
+        let request_id = self.request.request_id;
+        let answer = match reply.result() {
             Ok(sample) => match wire::decode(&sample.payload().to_bytes()) {
-                Ok(Message::DemoReply(d)) if d.request_id == self.request_id => {
-                    c.answered.fetch_add(1, Ordering::Relaxed);
-                    Message::DemoReply(d)
+                Ok(Message::DemoReply(d)) if d.request_id == request_id => {
+                    Answer::Given(Message::DemoReply(d))
                 }
                 Ok(Message::Error(e)) => {
-                    c.teacher_errors.fetch_add(1, Ordering::Relaxed);
-                    Message::Error(e)
+                    s.counters.teacher_errors.fetch_add(1, Ordering::Relaxed);
+                    match e.code {
+                        ErrorCode::Internal | ErrorCode::TooLarge | ErrorCode::Timeout => {
+                            Answer::Failed(Message::Error(e))
+                        }
+                        _ => Answer::Given(Message::Error(e)),
+                    }
                 }
                 Ok(m) => {
                     let e = format!(
-                        "teacher {} answered {} to request {}",
+                        "teacher {} answered {} to request {request_id}",
                         self.teacher,
                         exchange::message_name(&m),
-                        self.request_id
                     );
-                    self.shared.bad_frame("a teacher's answer", &e);
-                    exchange::refusal(self.request_id, ErrorCode::Internal, e)
+                    s.bad_frame("a teacher's answer", &e);
+                    Answer::Failed(exchange::refusal(request_id, ErrorCode::Internal, e))
                 }
                 Err(e) => {
-                    self.shared.bad_frame("a teacher's answer", &e);
-                    exchange::refusal(
-                        self.request_id,
+                    s.bad_frame("a teacher's answer", &e);
+                    Answer::Failed(exchange::refusal(
+                        request_id,
                         ErrorCode::Internal,
                         format!("teacher {}: {e}", self.teacher),
-                    )
+                    ))
                 }
             },
             // zenoh ends a query unanswered within its timeout with this error reply: the
             // teacher was too slow, which is a Timeout, not an Internal error.
-            Err(e) if e.payload().to_bytes().as_ref() == ZENOH_TIMEOUT => self.timed_out(),
-            Err(e) => exchange::refusal(
-                self.request_id,
+            Err(e) if e.payload().to_bytes().as_ref() == ZENOH_TIMEOUT => Answer::Late,
+            Err(e) => Answer::Failed(exchange::refusal(
+                request_id,
                 ErrorCode::Internal,
                 format!(
                     "teacher {}: {}",
                     self.teacher,
                     String::from_utf8_lossy(&e.payload().to_bytes())
                 ),
-            ),
+            )),
+        };
+        let m = match answer {
+            Answer::Given(m) => {
+                if matches!(m, Message::DemoReply(_)) {
+                    s.counters.answered.fetch_add(1, Ordering::Relaxed);
+                }
+                s.registry.report(&self.teacher, true);
+                m
+            }
+            Answer::Late => self.timed_out(),
+            Answer::Failed(m) => {
+                s.registry.report(&self.teacher, false);
+                let early = self.sent.elapsed() < s.config.forward_timeout / 2;
+                if self.request.teacher.is_none() && early {
+                    s.counters.failovers.fetch_add(1, Ordering::Relaxed);
+                    let mut tried = self.tried.clone();
+                    tried.push(self.teacher.clone());
+                    // Not from inside zenoh's callback: the output thread sends it on.
+                    return s.send(Outgoing::Forward(Forward {
+                        shared: s.clone(),
+                        query: q,
+                        request: self.request.clone(),
+                        frame: self.frame.clone(),
+                        tried,
+                        failure: Some(m),
+                    }));
+                }
+                m
+            }
         };
         demo_reply(&q, &m);
     }
 
-    /// The Timeout refusal of a request its teacher did not answer in time, counted.
+    /// The Timeout refusal of a request its teacher did not answer in time, counted (and
+    /// reported to the registry as the teacher's failure).
     fn timed_out(&self) -> Message {
-        self.shared
-            .counters
-            .timeouts
-            .fetch_add(1, Ordering::Relaxed);
-        let ms = self.shared.config.forward_timeout.as_millis();
+        let s = &self.shared;
+        s.counters.timeouts.fetch_add(1, Ordering::Relaxed);
+        s.registry.report(&self.teacher, false);
+        let ms = s.config.forward_timeout.as_millis();
         exchange::refusal(
-            self.request_id,
+            self.request.request_id,
             ErrorCode::Timeout,
             format!("teacher {} did not answer within {ms} ms", self.teacher),
         )

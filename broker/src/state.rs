@@ -17,6 +17,7 @@ pub(crate) struct Counters {
     pub answered: AtomicU64,
     pub teacher_errors: AtomicU64,
     pub timeouts: AtomicU64,
+    pub failovers: AtomicU64,
     pub no_teacher: AtomicU64,
     pub live_answered: AtomicU64,
     pub dataset_queries: AtomicU64,
@@ -40,6 +41,8 @@ pub(crate) struct Shared {
 pub(crate) enum Outgoing {
     Reply(Query, Message),
     Put(String, Message),
+    /// A request sent on to another expert after one failed it.
+    Forward(crate::router::Forward),
 }
 
 impl Shared {

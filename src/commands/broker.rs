@@ -20,6 +20,13 @@ pub struct Args {
     /// between tries) before it gives up and says so.
     #[arg(long, default_value_t = 6)]
     info_tries: u32,
+    /// Failed requests in a row after which a teacher leaves the round robin of requests that
+    /// name no teacher (it stays routable if no other expert is live).
+    #[arg(long, default_value_t = 3)]
+    bench_after: u32,
+    /// How long such a teacher stays out of the round robin before it is tried again (ms).
+    #[arg(long, default_value_t = 5000)]
+    bench_ms: u64,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -31,6 +38,10 @@ pub fn run(a: Args) -> Result<()> {
         forward_timeout: Duration::from_millis(a.forward_timeout_ms),
         info_timeout: Duration::from_millis(a.info_timeout_ms),
         info_tries: a.info_tries.max(1),
+        bench: broker::registry::Bench {
+            after: a.bench_after.max(1),
+            time: Duration::from_millis(a.bench_ms),
+        },
     };
     let b = broker::Broker::start(&session, config).context("starting the broker")?;
     net::ready(
