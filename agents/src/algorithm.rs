@@ -5,6 +5,7 @@
 //! The shipped algorithms are configs/algorithms/*.toml, compiled into the binary so that
 //! `--algorithm SGIM-PB` works from any folder; a path to a TOML file of the same form works too.
 
+use crate::regression::Lwlr;
 use common::config;
 use common::teacher::TeacherKind;
 use common::ConfigError;
@@ -68,7 +69,7 @@ impl Default for Costs {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LearnerParams {
-    /// Neighbours searched in the memory.
+    /// Neighbours of a local regression (M itself searches the whole memory).
     pub k: usize,
     /// perf = d * gamma^n.
     pub gamma: f64,
@@ -87,9 +88,16 @@ pub struct LearnerParams {
     pub mimic_action_noise: f64,
     /// Noise around a teacher's demonstrated subgoals (normalised units).
     pub mimic_procedure_noise: f64,
-    /// Local regression (weighted linear) instead of best neighbour plus noise, when enough
-    /// neighbours of the best length are known.
+    /// Local regression ([`crate::regression`]) on the k nearest neighbours instead of the best
+    /// record alone, before the noise.
     pub regression: bool,
+    /// Width of the regression's Gaussian weights on outcomes (normalised units).
+    pub regression_sigma: f64,
+    /// Width of its weights on what produced them: the RMS distance of a neighbour's parameters
+    /// (or normalised subgoals) from those of M's best record.
+    pub regression_sigma_output: f64,
+    /// Ridge on the regression's slopes, relative to its total weight.
+    pub regression_ridge: f64,
     /// Competence cap.
     pub d_thres: f64,
     pub costs: Costs,
@@ -115,11 +123,25 @@ impl Default for LearnerParams {
             mimic_action_noise: 0.02,
             mimic_procedure_noise: 0.02,
             regression: true,
+            regression_sigma: 0.1,
+            regression_sigma_output: 0.1,
+            regression_ridge: 1e-3,
             d_thres: 5.0,
             costs: Costs::default(),
             window: 20,
             split: 100,
             uniform: 0.1,
+        }
+    }
+}
+
+impl LearnerParams {
+    /// The local regression these parameters set.
+    pub fn lwlr(&self) -> Lwlr {
+        Lwlr {
+            sigma: self.regression_sigma,
+            sigma_output: self.regression_sigma_output,
+            ridge: self.regression_ridge,
         }
     }
 }
@@ -221,6 +243,8 @@ impl AlgorithmConfig {
         pos("gamma", p.gamma)?;
         pos("p_random_distance", p.p_random_distance)?;
         pos("d_thres", p.d_thres)?;
+        pos("regression_sigma", p.regression_sigma)?;
+        pos("regression_sigma_output", p.regression_sigma_output)?;
         pos("costs.autonomous", p.costs.autonomous)?;
         pos("costs.procedure_teacher", p.costs.procedure_teacher)?;
         pos("costs.action_teacher", p.costs.action_teacher)?;
@@ -232,6 +256,7 @@ impl AlgorithmConfig {
             ("procedure_noise", p.procedure_noise),
             ("mimic_action_noise", p.mimic_action_noise),
             ("mimic_procedure_noise", p.mimic_procedure_noise),
+            ("regression_ridge", p.regression_ridge),
         ] {
             config::finite(file, &format!("params.{f}"), v)?;
             if v < 0.0 {

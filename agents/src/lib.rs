@@ -6,6 +6,7 @@
 //! - [`memory`]: every record (each step of each action, each procedure carried out), indexed by
 //!   kd-trees ([`index`]) per outcome space.
 //! - [`inverse_model`]: M, with perf = d gamma^n and the recursive execution of procedures.
+//! - [`regression`]: the local regression of both autonomous strategies (LWLR on the k nearest).
 //! - [`strategy`]: one file per kind of strategy (autonomous action and procedure exploration,
 //!   mimicry of action and procedural teachers), each with the same entry point.
 //! - [`competence`]: competence, progress and interest with the strategy costs K.
@@ -31,6 +32,7 @@ pub mod inverse_model;
 pub mod learner;
 pub mod memory;
 pub mod perf_index;
+pub mod regression;
 pub mod stats;
 pub mod strategy;
 pub mod testbench;

@@ -1,9 +1,11 @@
 //! The learner's memory (paper, section 3.3: Memo): every step of every action it executed, with
 //! the outcomes reached so far, and every procedure it carried out, with what it reached.
 //!
-//! Indexed per outcome space for actions and per outcome space for procedures (not per pair of
-//! spaces: the pair is kept in the record and procedures of every pair compete on perf), each
-//! index searched exactly for the least perf ([`PerfIndex`]), all incremental. A transferred
+//! Indexed per outcome space for actions and per outcome space for procedures (procedures of
+//! every pair of spaces compete on perf), each index searched exactly for the least perf
+//! ([`PerfIndex`]), all incremental. Procedures are indexed once more per (outcome space, pair
+//! of spaces): the neighbours of a procedure's local regression share its pair, so that their
+//! subgoals are coordinates of the same spaces. A transferred
 //! procedure dataset (SGIM-TL) has indexes of its own: it serves local exploration of procedures
 //! only, never the inverse model's exploitation, interest or evaluation.
 //!
@@ -20,7 +22,7 @@ use common::outcome::{Bounds, MAX_DIMS, N_SPACES};
 use common::teacher::Procedure;
 use common::{Action, Outcome, Outcomes, Space};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 
 /// One step of an executed action: the prefix of `len` primitives of episode `episode`. Its
 /// outcomes live in the indexes (see [`Memory::add_episode`]).
@@ -165,6 +167,16 @@ fn outcome_key(s: Space, normalised: &[f64]) -> OutcomeKey {
     (s.index(), bits)
 }
 
+/// The key of a per-pair procedure index: (outcome space, first subgoal's space, second's).
+type PairKey = (usize, usize, usize);
+
+/// Procedures indexed per (outcome space, pair of spaces), by normalised outcome.
+type PairIndexes = BTreeMap<PairKey, OutcomeIndex>;
+
+fn pair_key(s: Space, spaces: &[Space; 2]) -> PairKey {
+    (s.index(), spaces[0].index(), spaces[1].index())
+}
+
 #[derive(Debug)]
 pub struct Memory {
     bounds: [Bounds; N_SPACES],
@@ -176,8 +188,10 @@ pub struct Memory {
     shortest: HashMap<OutcomeKey, u32>,
     procedures: Vec<ProcedureRecord>,
     procedure_index: Vec<PerfIndex>,
+    procedure_pairs: PairIndexes,
     transferred: Vec<ProcedureRecord>,
     transferred_index: Vec<PerfIndex>,
+    transferred_pairs: PairIndexes,
 }
 
 fn indexes() -> Vec<PerfIndex> {
@@ -199,8 +213,10 @@ impl Memory {
             shortest: HashMap::new(),
             procedures: Vec::new(),
             procedure_index: indexes(),
+            procedure_pairs: PairIndexes::new(),
             transferred: Vec::new(),
             transferred_index: indexes(),
+            transferred_pairs: PairIndexes::new(),
         }
     }
 
@@ -286,6 +302,10 @@ impl Memory {
             .into_iter()
             .map(|idx| PerfIndex::rebuild(idx, |id| procedures[id as usize].len))
             .collect();
+        self.procedure_pairs.clear();
+        for (id, r) in procedures.iter().enumerate() {
+            Self::index_pairs(&self.bounds, &mut self.procedure_pairs, r, id as u32);
+        }
         self.shortest.clear();
         for (s, idx) in Space::ALL.iter().zip(&self.action_index) {
             for (point, id) in idx.all().entries() {
@@ -347,6 +367,7 @@ impl Memory {
             &self.bounds,
             &mut self.procedures,
             &mut self.procedure_index,
+            &mut self.procedure_pairs,
             r,
         );
     }
@@ -357,6 +378,7 @@ impl Memory {
             &self.bounds,
             &mut self.transferred,
             &mut self.transferred_index,
+            &mut self.transferred_pairs,
             record,
         );
     }
@@ -365,6 +387,7 @@ impl Memory {
         bounds: &[Bounds; N_SPACES],
         list: &mut Vec<ProcedureRecord>,
         index: &mut [PerfIndex],
+        pairs: &mut PairIndexes,
         record: ProcedureRecord,
     ) {
         let id = list.len() as u32;
@@ -372,7 +395,24 @@ impl Memory {
             let n = bounds[s.index()].normalise(out.as_slice());
             index[s.index()].insert(&n, id, record.len);
         }
+        Self::index_pairs(bounds, pairs, &record, id);
         list.push(record);
+    }
+
+    /// Indexes procedure `id` under its pair, in every space it reached.
+    fn index_pairs(
+        bounds: &[Bounds; N_SPACES],
+        pairs: &mut PairIndexes,
+        record: &ProcedureRecord,
+        id: u32,
+    ) {
+        for (s, out) in record.outcomes.iter() {
+            let n = bounds[s.index()].normalise(out.as_slice());
+            pairs
+                .entry(pair_key(s, &record.procedure.spaces))
+                .or_insert_with(|| OutcomeIndex::new(s.dims()))
+                .insert(&n, id);
+        }
     }
 
     pub fn records(&self) -> &[Record] {
@@ -487,5 +527,93 @@ impl Memory {
                 }
             })
             .collect()
+    }
+
+    /// The `k` nearest procedures (own, or transferred ones) to `goal` in space `s` whose pair of
+    /// spaces is `spaces`, nearest first (the neighbours of a procedure's local regression).
+    pub fn nearest_procedures_of_pair(
+        &self,
+        s: Space,
+        goal: &[f64],
+        spaces: &[Space; 2],
+        k: usize,
+        transferred: bool,
+    ) -> Vec<Candidate> {
+        let (pairs, list) = if transferred {
+            (&self.transferred_pairs, &self.transferred)
+        } else {
+            (&self.procedure_pairs, &self.procedures)
+        };
+        let Some(idx) = pairs.get(&pair_key(s, spaces)) else {
+            return Vec::new();
+        };
+        idx.nearest(&self.normalise(s, goal), k)
+            .into_iter()
+            .map(|n| {
+                let d = n.dist2.sqrt();
+                let len = list[n.item as usize].len;
+                Candidate {
+                    id: n.item,
+                    distance: d,
+                    len,
+                    perf: d * self.gamma.powf(len as f64),
+                    outcome: n.point,
+                }
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn memory() -> Memory {
+        let unit = |s: Space| Bounds::new(&vec![0.0; s.dims()], &vec![1.0; s.dims()]);
+        Memory::new(Space::ALL.map(unit), 1.2)
+    }
+
+    fn procedure(spaces: [Space; 2], reached: [f64; 2]) -> ProcedureRecord {
+        let mut outcomes = Outcomes::default();
+        outcomes.set(Space::Omega1, Some(Outcome::new(&reached)));
+        ProcedureRecord {
+            procedure: Procedure {
+                subgoals: spaces.map(|s| vec![0.5; s.dims()]),
+                spaces,
+            },
+            len: 2,
+            outcomes,
+        }
+    }
+
+    /// A procedure's regression neighbours share its pair of spaces, come from the source asked
+    /// (own or transferred), nearest first, and a restored memory finds the same.
+    #[test]
+    fn procedure_neighbours_share_the_pair_and_survive_a_restore() {
+        use Space::*;
+        let mut m = memory();
+        let pairs = [[Omega0, Omega0], [Omega0, Omega2], [Omega0, Omega0]];
+        for i in 0..30 {
+            let r = procedure(pairs[i % 3], [i as f64 / 30.0, 0.5]);
+            m.add_procedure(r.procedure, r.len, r.outcomes);
+        }
+        m.add_transferred(procedure([Omega0, Omega2], [0.5, 0.5]));
+        let near = |m: &Memory, tr: bool| -> Vec<u32> {
+            m.nearest_procedures_of_pair(Omega1, &[0.5, 0.5], &[Omega0, Omega2], 4, tr)
+                .iter()
+                .map(|c| c.id)
+                .collect()
+        };
+        assert_eq!(near(&m, false), vec![16, 13, 19, 10]);
+        assert_eq!(near(&m, true), vec![0]);
+        assert!(m
+            .nearest_procedures_of_pair(Omega1, &[0.5, 0.5], &[Omega2, Omega0], 4, false)
+            .is_empty());
+        let bytes = bincode::serde::encode_to_vec(m.state(), bincode::config::standard()).unwrap();
+        let (state, _): (MemoryState, _) =
+            bincode::serde::decode_from_slice(&bytes, bincode::config::standard()).unwrap();
+        let mut restored = memory();
+        restored.restore(state, 14).unwrap();
+        assert_eq!(near(&restored, false), near(&m, false));
     }
 }

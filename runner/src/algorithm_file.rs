@@ -8,7 +8,19 @@ use std::path::Path;
 
 /// A shipped algorithm by name (case-insensitive), or an algorithm file's path (`.toml`).
 pub fn resolve(name_or_path: &str) -> Result<AlgorithmConfig, ConfigError> {
-    let path = Path::new(name_or_path);
+    resolve_at(Path::new(name_or_path), name_or_path)
+}
+
+/// The same, named in `config_file` (an experiment file): a relative algorithm file's path is
+/// relative to that file, as its setup's is.
+pub fn resolve_in(config_file: &Path, name_or_path: &str) -> Result<AlgorithmConfig, ConfigError> {
+    resolve_at(
+        &config::relative_to(config_file, Path::new(name_or_path)),
+        name_or_path,
+    )
+}
+
+fn resolve_at(path: &Path, name_or_path: &str) -> Result<AlgorithmConfig, ConfigError> {
     if path.extension().is_some_and(|e| e == "toml") {
         let a: AlgorithmConfig = config::load_toml(path)?;
         a.validate(path)?;

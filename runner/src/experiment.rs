@@ -236,7 +236,7 @@ impl Experiment {
         let setup = Setup::load(&config::relative_to(path, &config.setup))?;
         let mut algorithms = Vec::new();
         for (i, name) in config.algorithms.iter().enumerate() {
-            let a = algorithm_file::resolve(name)
+            let a = algorithm_file::resolve_in(path, name)
                 .map_err(|e| bad(&format!("algorithms[{i}]"), e.to_string()))?;
             if algorithms
                 .iter()
@@ -278,7 +278,7 @@ impl Experiment {
                                 "a source run needs its algorithm".into(),
                             )
                         })?;
-                        let algorithm = algorithm_file::resolve(&name)
+                        let algorithm = algorithm_file::resolve_in(path, &name)
                             .map_err(|e| bad("transfer.algorithm", e.to_string()))?;
                         if algorithm.transfer {
                             return Err(bad(

@@ -1,9 +1,12 @@
 //! Goal-directed procedure optimisation (paper, section 3.3.1): a random procedure with
-//! probability p_random, else the best nearby procedure's subgoals plus noise (the learner's own
-//! records and, for SGIM-TL, the transferred ones), carried out through M.
+//! probability p_random, else a local regression on the k nearest procedures of the pair of
+//! spaces of the procedure of least perf (the learner's own records and, for SGIM-TL, the
+//! transferred ones), or, with regression off, that procedure itself; then noise on the
+//! subgoals, and carried out through M.
 
 use super::{Attempt, Explorer};
 use crate::error::LearnerError;
+use crate::regression::Sample;
 use common::teacher::Procedure;
 use common::Space;
 use rand::Rng;
@@ -32,21 +35,85 @@ fn choose(x: &mut Explorer<'_>, space: Space, goal: &[f64]) -> Procedure {
     } else {
         None
     };
+    // The procedure of least perf, and whether it is a transferred one.
     let chosen = match (own, tr) {
-        (Some(a), Some(b)) if b.perf < a.perf => {
-            Some(memory.transferred_procedure(b.id).procedure.clone())
-        }
-        (Some(a), _) => Some(memory.procedure(a.id).procedure.clone()),
-        (None, Some(b)) => Some(memory.transferred_procedure(b.id).procedure.clone()),
+        (Some(a), Some(b)) if b.perf < a.perf => Some((b, true)),
+        (Some(a), _) => Some((a, false)),
+        (None, Some(b)) => Some((b, true)),
         (None, None) => None,
     };
-    match chosen {
-        Some(pr) => {
-            let noise = x.params.procedure_noise;
-            x.perturb_procedure(&pr, noise)
-        }
-        None => random_procedure(x),
-    }
+    let Some((best, transferred)) = chosen else {
+        return random_procedure(x);
+    };
+    let record = if transferred {
+        memory.transferred_procedure(best.id)
+    } else {
+        memory.procedure(best.id)
+    };
+    let base = if x.params.regression {
+        regress(x, space, goal, &record.procedure, transferred)
+            .unwrap_or_else(|| record.procedure.clone())
+    } else {
+        record.procedure.clone()
+    };
+    let noise = x.params.procedure_noise;
+    x.perturb_procedure(&base, noise)
+}
+
+/// The procedure the nearest ones of `best`'s pair of spaces (from the same source: own or
+/// transferred) predict at the goal around `best` ([`crate::regression`]): their normalised
+/// subgoals, one vector per procedure, regressed on their outcomes, kept within the bounds.
+fn regress(
+    x: &Explorer<'_>,
+    space: Space,
+    goal: &[f64],
+    best: &Procedure,
+    transferred: bool,
+) -> Option<Procedure> {
+    let memory = x.memory;
+    let d = space.dims();
+    let spaces = &best.spaces;
+    let normalised = |p: &Procedure| -> Vec<f64> {
+        spaces
+            .iter()
+            .zip(&p.subgoals)
+            .flat_map(|(s, g)| memory.normalise(*s, g)[..s.dims()].to_vec())
+            .collect()
+    };
+    let cands = memory.nearest_procedures_of_pair(space, goal, spaces, x.params.k, transferred);
+    let subgoals: Vec<Vec<f64>> = cands
+        .iter()
+        .map(|c| {
+            let r = if transferred {
+                memory.transferred_procedure(c.id)
+            } else {
+                memory.procedure(c.id)
+            };
+            normalised(&r.procedure)
+        })
+        .collect();
+    let samples: Vec<Sample<'_>> = cands
+        .iter()
+        .zip(&subgoals)
+        .map(|(c, g)| Sample {
+            outcome: &c.outcome[..d],
+            output: g,
+        })
+        .collect();
+    let query = memory.normalise(space, goal);
+    let predicted = x
+        .params
+        .lwlr()
+        .predict(&samples, &query[..d], &normalised(best))?;
+    let (first, second) = predicted.split_at(spaces[0].dims());
+    let subgoal = |s: Space, n: &[f64]| -> Vec<f64> {
+        let n: Vec<f64> = n.iter().map(|v| v.clamp(0.0, 1.0)).collect();
+        memory.bounds(s).denormalise(&n)[..s.dims()].to_vec()
+    };
+    Some(Procedure {
+        spaces: *spaces,
+        subgoals: [subgoal(spaces[0], first), subgoal(spaces[1], second)],
+    })
 }
 
 /// Two spaces of the world drawn uniformly, and a subgoal uniform within each one's bounds.

@@ -1,0 +1,220 @@
+//! Local regression on the k nearest neighbours (paper, section 3.3.1), the local optimisation of
+//! both autonomous strategies: a locally weighted linear regression (LWLR, as explauto's
+//! sensorimotor models have it) from the neighbours' normalised outcomes to what produced them
+//! (an action's parameters, a procedure's normalised subgoals), evaluated at the goal.
+//!
+//! The reading, with its reasons (docs/learner.md, "Departures and readings"):
+//! - The neighbourhood is local in both spaces, as explauto's LWLR is when asked over both its
+//!   input and output dimensions: each neighbour weighs exp(-d^2 / (2 sigma^2)) for its
+//!   outcome's distance d to the goal, times exp(-e^2 / (2 sigma_output^2)) for the RMS distance
+//!   e of its output from the base's (M's best record). An inverse is not a function: outcomes
+//!   near the goal are often reached by unrelated actions (two arm postures touching one
+//!   place), and a fit across them averages the postures into an action that reaches neither;
+//!   weighing by the distance to the base keeps the fit to the base's own family.
+//! - Weights are taken relative to the largest one, so that far neighbours never underflow all
+//!   together (a weighted least-squares fit does not change when every weight is scaled alike).
+//! - The linear model is centred on the goal, so its intercept is the prediction, and the ridge
+//!   shrinks the slopes only: with fewer neighbours than dims + 1, or neighbours on a line (a
+//!   family of actions varying in one direction), the fit stays defined and tends to the
+//!   weighted mean instead of extrapolating; it never needs a minimum number of neighbours.
+
+use nalgebra::DMatrix;
+
+/// The regression's settings (an algorithm file's `params.regression_sigma`,
+/// `params.regression_sigma_output` and `params.regression_ridge`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lwlr {
+    /// Width of the Gaussian weights on the outcomes' distance, normalised outcome units.
+    pub sigma: f64,
+    /// Width of the Gaussian weights on the outputs' RMS distance from the base's.
+    pub sigma_output: f64,
+    /// Ridge on the slopes, relative to the total weight.
+    pub ridge: f64,
+}
+
+/// One neighbour: its normalised outcome and what produced it.
+#[derive(Debug, Clone, Copy)]
+pub struct Sample<'a> {
+    pub outcome: &'a [f64],
+    pub output: &'a [f64],
+}
+
+impl Lwlr {
+    /// The output the neighbours predict at `query`, around `base` (the output of the record
+    /// the strategy would reuse without regression); `None` with no neighbour, neighbours whose
+    /// sizes differ from the query's, the base's or each other's, or a fit that is not finite.
+    pub fn predict(&self, samples: &[Sample<'_>], query: &[f64], base: &[f64]) -> Option<Vec<f64>> {
+        let (d, m) = (query.len(), base.len());
+        if samples.is_empty()
+            || samples
+                .iter()
+                .any(|s| s.outcome.len() != d || s.output.len() != m)
+        {
+            return None;
+        }
+        let sq =
+            |a: &[f64], b: &[f64]| -> f64 { a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum() };
+        let (two_s2, two_o2) = (
+            2.0 * self.sigma * self.sigma,
+            2.0 * self.sigma_output * self.sigma_output,
+        );
+        let exponent = |s: &Sample<'_>| -> f64 {
+            sq(s.outcome, query) / two_s2 + sq(s.output, base) / (m.max(1) as f64) / two_o2
+        };
+        let nearest = samples.iter().map(exponent).fold(f64::INFINITY, f64::min);
+        // Normal equations of the weighted fit, z = [1, outcome - query].
+        let mut a = DMatrix::<f64>::zeros(d + 1, d + 1);
+        let mut b = DMatrix::<f64>::zeros(d + 1, m);
+        let mut z = vec![1.0; d + 1];
+        let mut total = 0.0;
+        for s in samples {
+            let w = (nearest - exponent(s)).exp();
+            total += w;
+            for (zj, (o, q)) in z[1..].iter_mut().zip(s.outcome.iter().zip(query)) {
+                *zj = o - q;
+            }
+            for i in 0..=d {
+                let wz = w * z[i];
+                for j in 0..=d {
+                    a[(i, j)] += wz * z[j];
+                }
+                for (k, y) in s.output.iter().enumerate() {
+                    b[(i, k)] += wz * y;
+                }
+            }
+        }
+        for j in 1..=d {
+            a[(j, j)] += self.ridge * total;
+        }
+        let beta = a.cholesky()?.solve(&b);
+        let prediction: Vec<f64> = beta.row(0).iter().copied().collect();
+        prediction
+            .iter()
+            .all(|v| v.is_finite())
+            .then_some(prediction)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    const FIT: Lwlr = Lwlr {
+        sigma: 0.1,
+        sigma_output: 1e3,
+        ridge: 1e-9,
+    };
+
+    fn samples<'a>(xs: &'a [Vec<f64>], ys: &'a [Vec<f64>]) -> Vec<Sample<'a>> {
+        xs.iter()
+            .zip(ys)
+            .map(|(x, y)| Sample {
+                outcome: x,
+                output: y,
+            })
+            .collect()
+    }
+
+    /// A map that is linear near the goal is recovered at the goal from neighbours around it,
+    /// in 2 and 4 dimensions (where the old gate, more than dims + 1 of 5, never let it run).
+    #[test]
+    fn a_locally_linear_map_is_recovered_at_the_goal() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for d in [2usize, 4] {
+            let m = 14;
+            let slope: Vec<Vec<f64>> = (0..m)
+                .map(|_| (0..d).map(|_| rng.random_range(-1.0..1.0)).collect())
+                .collect();
+            let f = |x: &[f64]| -> Vec<f64> {
+                slope
+                    .iter()
+                    .map(|row| 0.3 + row.iter().zip(x).map(|(a, b)| a * b).sum::<f64>())
+                    .collect()
+            };
+            let goal: Vec<f64> = (0..d).map(|_| rng.random_range(0.3..0.7)).collect();
+            let xs: Vec<Vec<f64>> = (0..5)
+                .map(|_| {
+                    goal.iter()
+                        .map(|g| g + rng.random_range(-0.05..0.05))
+                        .collect()
+                })
+                .collect();
+            let ys: Vec<Vec<f64>> = xs.iter().map(|x| f(x)).collect();
+            let nearest = &ys[0];
+            let got = FIT.predict(&samples(&xs, &ys), &goal, nearest).unwrap();
+            let err = |p: &[f64]| -> f64 {
+                p.iter()
+                    .zip(f(&goal))
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max)
+            };
+            assert!(err(&got) < 1e-6, "d = {d}: error {}", err(&got));
+            assert!(
+                err(nearest) > 1e-3,
+                "the test needs the goal off the samples"
+            );
+        }
+    }
+
+    /// Too few neighbours for a full fit, or all on a line: the fit stays finite, and one
+    /// neighbour predicts its own output.
+    #[test]
+    fn few_or_collinear_neighbours_give_a_finite_fit() {
+        let fit = Lwlr {
+            sigma: 0.1,
+            sigma_output: 1e3,
+            ridge: 1e-3,
+        };
+        let xs = vec![vec![0.5, 0.5, 0.5, 0.5]];
+        let ys = vec![vec![0.25, -0.75]];
+        assert_eq!(
+            fit.predict(&samples(&xs, &ys), &[0.6, 0.4, 0.5, 0.5], &ys[0]),
+            Some(ys[0].clone())
+        );
+        let xs: Vec<Vec<f64>> = (0..6).map(|i| vec![0.1 * i as f64, 0.5]).collect();
+        let ys: Vec<Vec<f64>> = (0..6).map(|i| vec![0.2 * i as f64]).collect();
+        let p = fit
+            .predict(&samples(&xs, &ys), &[0.25, 0.9], &ys[2])
+            .unwrap();
+        assert!((p[0] - 0.5).abs() < 0.01, "along the line: {p:?}");
+        // Far neighbours: weights relative to the nearest, so nothing underflows.
+        let far: Vec<Vec<f64>> = xs.iter().map(|x| vec![x[0] + 50.0, x[1]]).collect();
+        assert!(fit
+            .predict(&samples(&far, &ys), &[0.25, 0.5], &ys[2])
+            .is_some());
+    }
+
+    /// Two families of outputs reach outcomes near the goal (an inverse that is not a
+    /// function): around a base of one family, the other does not drag the fit to their mean.
+    #[test]
+    fn a_fit_keeps_to_the_base_family() {
+        let fit = Lwlr {
+            sigma: 0.1,
+            sigma_output: 0.1,
+            ridge: 1e-3,
+        };
+        let xs: Vec<Vec<f64>> = (0..6).map(|i| vec![0.45 + 0.02 * i as f64]).collect();
+        // Outcome x reached by output x - 0.5 (family A, even i) or by 0.9 - x (family B, odd i).
+        let ys: Vec<Vec<f64>> = xs
+            .iter()
+            .enumerate()
+            .map(|(i, x)| vec![if i % 2 == 0 { x[0] - 0.5 } else { 0.9 - x[0] }])
+            .collect();
+        let p = fit.predict(&samples(&xs, &ys), &[0.5], &ys[0]).unwrap();
+        assert!((p[0] - 0.0).abs() < 0.01, "family A at the goal: {p:?}");
+        let p = fit.predict(&samples(&xs, &ys), &[0.5], &ys[1]).unwrap();
+        assert!((p[0] - 0.4).abs() < 0.01, "family B at the goal: {p:?}");
+    }
+
+    #[test]
+    fn no_neighbour_or_mismatched_sizes_predict_nothing() {
+        assert_eq!(FIT.predict(&[], &[0.5, 0.5], &[0.1]), None);
+        let xs = vec![vec![0.5, 0.5], vec![0.4]];
+        let ys = vec![vec![0.1], vec![0.2]];
+        assert_eq!(FIT.predict(&samples(&xs, &ys), &[0.5, 0.5], &[0.1]), None);
+        let ys = vec![vec![0.1], vec![f64::NAN]];
+        let xs = vec![vec![0.5, 0.5], vec![0.4, 0.4]];
+        assert_eq!(FIT.predict(&samples(&xs, &ys), &[0.5, 0.5], &[0.1]), None);
+    }
+}
