@@ -1,10 +1,10 @@
-//! The paper's findings at a small scale, with fixed seeds (docs/design.md#the-papers-findings).
-//! The error comparisons held for 10 of 10 runs of configs/experiments/paper-simulation.toml at
-//! 8,000 iterations before issue 15; with issue 15's learner (teachers chosen by the learner
-//! included) SGIM-PB's overall error at 8,000 is below SGIM-ACTS's in 6 of those 10 runs, the
-//! curves crossing between 5,000 and 10,000 (README, "What it shows"): seeds 1 and 2 are two of
-//! the six, so this checks the finding on them, not its robustness. The hierarchy's omega1 was
-//! checked on these two seeds.
+//! The paper's findings at a small scale, with fixed seeds (docs/design.md#the-papers-findings):
+//! 10,000 iterations of seeds 1, 2 and 3 (runs 0 to 2 of configs/experiments/paper-simulation.toml).
+//! At that scale, in the README's experiment ("What it shows"), SGIM-PB is below SGIM-ACTS
+//! overall in 8 of the 10 runs (the curves cross between 8,000 and 10,000), so that comparison is
+//! asserted for a majority of the three seeds (seed 2 is one of the two exceptions); the others
+//! (RandomAction never reaches omega3 and omega4, SGIM-PB below IM-PB and RandomAction and below
+//! SGIM-ACTS on omega3 and omega4, omega1's goals searched through (omega0, omega0)) for each.
 
 use agents::{AlgorithmConfig, Testbench};
 use common::{Setup, Space};
@@ -33,14 +33,15 @@ fn sgim_pb_ends_lowest_and_random_actions_never_reach_the_complex_spaces() {
         teachers,
         testbench,
     };
-    for seed in [1, 2] {
+    let mut below_acts = 0;
+    for seed in [1, 2, 3] {
         let go = |name: &str| {
             let spec = RunSpec {
                 algorithm: AlgorithmConfig::shipped(name).unwrap(),
                 run: 0,
-                iterations: 8000,
+                iterations: 10000,
                 seed,
-                evaluate_every: 8000,
+                evaluate_every: 10000,
                 evaluate_at: Vec::new(),
                 execution_sample: 0,
             };
@@ -63,10 +64,9 @@ fn sgim_pb_ends_lowest_and_random_actions_never_reach_the_complex_spaces() {
                 "seed {seed}: SGIM-PB beats SGIM-ACTS on {s}"
             );
         }
-        assert!(
-            error(&pb, None) < error(&acts, None),
-            "seed {seed}: SGIM-PB ends below SGIM-ACTS"
-        );
+        if error(&pb, None) < error(&acts, None) {
+            below_acts += 1;
+        }
         assert!(
             error(&pb, None) < error(&impb, None),
             "seed {seed}: SGIM-PB ends below IM-PB"
@@ -76,8 +76,8 @@ fn sgim_pb_ends_lowest_and_random_actions_never_reach_the_complex_spaces() {
             "seed {seed}: SGIM-PB ends below RandomAction"
         );
         // The hierarchy as the paper measures it (5.1.1): for omega1's goals, M's procedure
-        // search chooses (omega0, omega0) most (at 8,000 iterations omega3 and omega4 are not
-        // yet (omega1, omega2) on every seed: README, "What it shows").
+        // search chooses (omega0, omega0) most (omega3 and omega4 are measured on the README's
+        // full runs only).
         let most = pb
             .hierarchy
             .iter()
@@ -91,4 +91,8 @@ fn sgim_pb_ends_lowest_and_random_actions_never_reach_the_complex_spaces() {
             pb.hierarchy
         );
     }
+    assert!(
+        below_acts >= 2,
+        "SGIM-PB ends below SGIM-ACTS on {below_acts} of 3 seeds"
+    );
 }
