@@ -208,19 +208,6 @@ fn omega1_procedure(r: &DemoRequest, teacher: &str) -> Message {
     })
 }
 
-/// Sends a raw frame to a queryable and decodes the first reply.
-fn raw_ask(s: &zenoh::Session, key: &str, frame: Vec<u8>) -> Message {
-    let replies = s
-        .get(key)
-        .payload(frame)
-        .timeout(Duration::from_secs(2))
-        .wait()
-        .unwrap();
-    let reply = replies.recv().expect("a reply");
-    let sample = reply.result().expect("an ok reply");
-    wire::decode(&sample.payload().to_bytes()).unwrap()
-}
-
 fn error_code(m: &Message) -> ErrorCode {
     match m {
         Message::Error(e) => e.code,

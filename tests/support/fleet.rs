@@ -157,3 +157,17 @@ pub fn run_fleet(dir: &Scratch, args: &[&str], processes: &[&str]) -> std::path:
     );
     out
 }
+
+/// Sends a raw frame to a queryable and decodes the first reply.
+pub fn raw_ask(s: &zenoh::Session, key: &str, frame: Vec<u8>) -> common::wire::Message {
+    use zenoh::Wait;
+    let replies = s
+        .get(key)
+        .payload(frame)
+        .timeout(Duration::from_secs(2))
+        .wait()
+        .unwrap();
+    let reply = replies.recv().expect("a reply");
+    let sample = reply.result().expect("an ok reply");
+    common::wire::decode(&sample.payload().to_bytes()).unwrap()
+}

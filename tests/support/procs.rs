@@ -62,9 +62,27 @@ impl Proc {
         )
     }
 
+    /// Starts another program (a Python teacher) from the repository root, with the same
+    /// handling: stderr into `dir/NAME.log`, the ready line awaited, killed when dropped.
+    pub fn start_program(name: &str, dir: &Path, program: &Path, args: &[&str]) -> Proc {
+        Proc::spawn_program(name, dir, program, args, "", &super::root())
+    }
+
     fn spawn(name: &str, dir: &Path, args: &[&str], rust_log: &str, cwd: &Path) -> Proc {
+        let sgim = Path::new(env!("CARGO_BIN_EXE_sgim"));
+        Proc::spawn_program(name, dir, sgim, args, rust_log, cwd)
+    }
+
+    fn spawn_program(
+        name: &str,
+        dir: &Path,
+        program: &Path,
+        args: &[&str],
+        rust_log: &str,
+        cwd: &Path,
+    ) -> Proc {
         let log = dir.join(format!("{name}.log"));
-        let child = Command::new(env!("CARGO_BIN_EXE_sgim"))
+        let child = Command::new(program)
             .args(args)
             .current_dir(cwd)
             .env("RUST_LOG", rust_log)
@@ -72,7 +90,7 @@ impl Proc {
             .stdout(Stdio::piped())
             .stderr(std::fs::File::create(&log).unwrap())
             .spawn()
-            .expect("sgim starts");
+            .unwrap_or_else(|e| panic!("{} starts: {e}", program.display()));
         let mut p = Proc {
             name: name.to_string(),
             child: Some(child),
