@@ -223,3 +223,151 @@ proptest! {
         }
     }
 }
+
+/// One frame of every message type, as docs/protocol.md's "Golden frames" shows them.
+fn golden() -> Vec<Message> {
+    use common::table::TouchEffect;
+    use common::wire::{JointSamples, TableCommand, TableReport, TableRequest};
+    let procedure = DemoBody::Procedure {
+        spaces: [Space::Omega0, Space::Omega0],
+        subgoals: [vec![0.25, -0.1], vec![0.5, 0.25]],
+    };
+    let yumi_action = DemoBody::Action {
+        primitive_dim: 14,
+        params: [0.5, -0.5].repeat(7),
+    };
+    let announcement = TeacherAnnouncement {
+        name: "T".into(),
+        kind: TeacherKind::Procedure,
+        domains: vec![Space::Omega1],
+    };
+    vec![
+        Message::DemoRequest(DemoRequest {
+            request_id: 7,
+            learner: "L".into(),
+            space: Space::Omega1,
+            goal: vec![0.5, 0.25],
+            kind: None,
+            teacher: Some("T".into()),
+        }),
+        Message::DemoReply(DemoReply {
+            request_id: 7,
+            teacher: "T".into(),
+            space: Space::Omega1,
+            outcome: vec![0.5, 0.25],
+            demo: procedure.clone(),
+        }),
+        Message::DemoReply(DemoReply {
+            request_id: 8,
+            teacher: "A".into(),
+            space: Space::Omega0,
+            outcome: vec![0.3, 0.1],
+            demo: yumi_action.clone(),
+        }),
+        Message::Error(ErrorReply {
+            request_id: 7,
+            code: ErrorCode::NotMyDomain,
+            message: "T does not teach omega3".into(),
+        }),
+        Message::TeacherAnnouncement(announcement.clone()),
+        Message::ProcedureRecords(ProcedureRecords {
+            learner: "L".into(),
+            setup: "simulation".into(),
+            run: "learner L setup simulation algorithm SGIM-PB seed 1 iterations 100".into(),
+            records: vec![ProcedureRecordMsg {
+                seq: 0,
+                spaces: [Space::Omega0, Space::Omega0],
+                subgoals: [vec![0.25, -0.1], vec![0.5, 0.25]],
+                len: 2,
+                outcomes: vec![
+                    (Space::Omega0, vec![0.5, 0.25]),
+                    (Space::Omega1, vec![0.5, 0.25]),
+                ],
+            }],
+        }),
+        Message::DatasetQuery(DatasetQuery {
+            request_id: 3,
+            learner: "L".into(),
+            from_seq: 0,
+            max_records: 2000,
+        }),
+        Message::TeacherList(TeacherList {
+            teachers: vec![announcement],
+        }),
+        Message::Repertoire(Repertoire {
+            teacher: "A".into(),
+            demos: vec![DemoReply {
+                request_id: 0,
+                teacher: "A".into(),
+                space: Space::Omega0,
+                outcome: vec![0.3, 0.1],
+                demo: yumi_action,
+            }],
+        }),
+        Message::DatasetAck(DatasetAck {
+            learner: "L".into(),
+            next_seq: 1,
+            gap: false,
+            refused: String::new(),
+        }),
+        Message::JointSamples(JointSamples {
+            robot: "R".into(),
+            episode: 1,
+            primitive: 0,
+            first: 0,
+            joints: vec![vec![0.5; 7]],
+        }),
+        Message::TableCommand(TableCommand {
+            request_id: 4,
+            robot: "R".into(),
+            episode: 1,
+            command: TableRequest::EndPrimitive {
+                primitive: 0,
+                samples: 25,
+                collision: false,
+            },
+        }),
+        Message::TableReport(TableReport {
+            request_id: 4,
+            robot: "R".into(),
+            episode: 1,
+            primitive: 0,
+            touch: Some([0.3, 0.1]),
+            effect: Some(TouchEffect::Touch),
+            cancelled: None,
+            objects: vec![[0.25, -0.1], [0.45, 0.1]],
+            outcomes: vec![(Space::Omega0, vec![0.3, 0.1])],
+        }),
+    ]
+}
+
+/// docs/protocol.md shows a frame of every message type, byte for byte: a writer in another
+/// language checks its encoder against them (and a change of the layout must change the doc).
+#[test]
+fn every_message_type_has_its_golden_frame_in_the_protocol_doc() {
+    let doc = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/protocol.md"),
+    )
+    .unwrap();
+    let section = doc
+        .split("## Golden frames")
+        .nth(1)
+        .expect("docs/protocol.md has a Golden frames section");
+    let section = section.split("\n## ").next().unwrap();
+    let mut variants = std::collections::BTreeSet::new();
+    for m in golden() {
+        let f = encode(&m).unwrap();
+        assert_eq!(decode(&f).unwrap(), m);
+        variants.insert(u32::from_le_bytes(f[2..6].try_into().unwrap()));
+        let hex: String = f.iter().map(|b| format!("{b:02x}")).collect();
+        assert!(
+            section.lines().any(|l| l.trim() == hex),
+            "docs/protocol.md, Golden frames, lacks {m:?}:\n    {hex}"
+        );
+    }
+    assert_eq!(
+        variants,
+        (0..12).collect(),
+        "one frame of each of the 12 messages"
+    );
+}
