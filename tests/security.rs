@@ -1,7 +1,8 @@
 //! A secured fleet on loopback: user/password on every link and the broker's access control.
 //! A session without credentials (or with a wrong password) is refused; a learner cannot
-//! announce itself as a teacher nor write into another learner's dataset; members doing their
-//! own part work.
+//! announce itself as a teacher (a complete one, which a teacher member's session gets listed)
+//! nor write into another learner's dataset (checked by the dataset's content); members doing
+//! their own part work.
 
 mod support;
 
@@ -30,20 +31,76 @@ fn open_as(ep: &str, creds: &str, user: Option<&str>) -> Result<zenoh::Session, 
     .map_err(|e| e.to_string())
 }
 
-fn records(learner: &str) -> Vec<u8> {
+/// The run identity the left arm's agent below has (fleet::agent: deterministic, so a forger
+/// can know it).
+const LEFT_RUN: &str = "learner left setup simulation algorithm SGIM-PB seed 5 iterations 1000";
+
+/// A forged record: subgoals and outcomes no learner reaches exactly, under `run`.
+fn forged(learner: &str, run: &str) -> Vec<u8> {
     wire::encode(&Message::ProcedureRecords(ProcedureRecords {
         learner: learner.into(),
         setup: "simulation".into(),
-        run: "the right arm's".into(),
+        run: run.into(),
         records: vec![ProcedureRecordMsg {
             seq: 0,
             spaces: [Space::Omega0, Space::Omega0],
-            subgoals: [vec![0.25, -0.1], vec![0.3, 0.2]],
+            subgoals: [vec![0.2525, -0.1], vec![0.3, 0.2]],
             len: 2,
             outcomes: vec![(Space::Omega0, vec![0.3, 0.2])],
         }],
     }))
     .unwrap()
+}
+
+/// A teacher served by a test's session, complete: its info answers a valid announcement and
+/// its demo valid demonstrations; then its token. What a member teacher declares and a learner
+/// must not be able to.
+fn serve_teacher(s: &zenoh::Session, name: &'static str) -> Vec<Box<dyn std::any::Any>> {
+    use common::teacher::TeacherKind;
+    use common::wire::{DemoBody, DemoReply, TeacherAnnouncement};
+    let info = s
+        .declare_queryable(keys::teacher_info(name).unwrap())
+        .callback(move |q| {
+            let a = TeacherAnnouncement {
+                name: name.into(),
+                kind: TeacherKind::Procedure,
+                domains: vec![Space::Omega1],
+            };
+            let m = wire::encode(&Message::TeacherAnnouncement(a)).unwrap();
+            let _ = q.reply(q.key_expr().clone(), m).wait();
+        })
+        .wait()
+        .unwrap();
+    let demo = s
+        .declare_queryable(keys::teacher_demo(name).unwrap())
+        .callback(move |q| {
+            let Some(Ok(Message::DemoRequest(r))) =
+                q.payload().map(|p| wire::decode(&p.to_bytes()))
+            else {
+                return;
+            };
+            let m = Message::DemoReply(DemoReply {
+                request_id: r.request_id,
+                teacher: name.into(),
+                space: r.space,
+                outcome: r.goal.clone(),
+                demo: DemoBody::Procedure {
+                    spaces: [Space::Omega0, Space::Omega0],
+                    subgoals: [vec![0.25, -0.10], r.goal.clone()],
+                },
+            });
+            let _ = q
+                .reply(q.key_expr().clone(), wire::encode(&m).unwrap())
+                .wait();
+        })
+        .wait()
+        .unwrap();
+    let token = s
+        .liveliness()
+        .declare_token(keys::teacher_token(name).unwrap())
+        .wait()
+        .unwrap();
+    vec![Box::new(info), Box::new(demo), Box::new(token)]
 }
 
 #[test]
@@ -113,22 +170,27 @@ fn strangers_are_refused_and_members_keep_to_their_part() {
         READY,
     );
 
-    // A learner posing as a teacher: its token and queryables never reach the registry.
+    // A teacher member serving a teacher from its own session is listed: the control, which
+    // shows that what the impostor below declares would be routed if access control let it.
+    let teachers = open_as(&ep, &creds, Some("teachers")).unwrap();
+    let _honest = serve_teacher(&teachers, "Honest");
+    let both = [
+        "Honest".to_string(),
+        "simulation.ActionTeacher0".to_string(),
+    ];
+    wait_registry(&watcher, |l| l == both, READY);
+    // A learner posing as a teacher, in every other way a real one: never listed.
     let right = open_as(&ep, &creds, Some("right")).unwrap();
-    let _token = right
-        .liveliness()
-        .declare_token(keys::teacher_token("Impostor").unwrap())
-        .wait()
-        .unwrap();
-    let _info = right
-        .declare_queryable(keys::teacher_info("Impostor").unwrap())
-        .callback(|_| {})
-        .wait()
-        .unwrap();
-    // ... and writing into the left arm's dataset, then into its own.
-    for learner in ["left", "right"] {
+    let _impostor = serve_teacher(&right, "Impostor");
+    // ... and writing into the left arm's dataset, before it starts, under its run's identity
+    // (a record of its own would be refused as a conflict once the left arm's are stored), then
+    // into its own.
+    for (learner, run) in [("left", LEFT_RUN), ("right", "the right arm's")] {
         right
-            .put(keys::dataset_records(learner).unwrap(), records(learner))
+            .put(
+                keys::dataset_records(learner).unwrap(),
+                forged(learner, run),
+            )
             .congestion_control(zenoh::qos::CongestionControl::Block)
             .wait()
             .unwrap();
@@ -142,10 +204,10 @@ fn strangers_are_refused_and_members_keep_to_their_part() {
         std::thread::sleep(Duration::from_millis(20));
     };
     assert_eq!(own.len(), 1, "a learner writes its own dataset");
-    // Well after its own record landed, the registry still lists only the real teacher.
+    // Well after its own record landed, the registry still lists only the real teachers.
     std::thread::sleep(Duration::from_millis(500));
     let live = fleet::launch::live_teachers(&watcher).unwrap();
-    assert_eq!(live, ["simulation.ActionTeacher0".to_string()]);
+    assert_eq!(live, both);
     // A learner of the fleet learns with its teachers and stores its records as usual.
     let mut a = Proc::start(
         "agent",
@@ -200,14 +262,27 @@ fn strangers_are_refused_and_members_keep_to_their_part() {
         procedures
     );
 
+    assert_eq!(agent["fleet"]["run"], LEFT_RUN);
+
     assert!(t.terminate(READY));
     assert!(b.terminate(READY), "broker:\n{}", b.log_text());
     let summary = json(&dir.0.join("broker/summary.json"));
-    // The left arm's dataset holds its own records only, never the one the right arm pushed.
-    assert_eq!(
-        summary["datasets"]["left"]["records"].as_u64().unwrap(),
-        procedures
-    );
     assert_eq!(summary["datasets"]["left"]["refused"], 0, "{summary}");
     assert_eq!(summary["datasets"]["right"]["records"], 1);
+    // The left arm's dataset holds its own records, by content: its run's, numbered 0.. in
+    // order, none of them the record the right arm forged.
+    let (learner, _, run, records) =
+        broker::store::read_dataset(&dir.0.join("broker/datasets/left.mcap")).unwrap();
+    assert_eq!((learner.as_str(), run.as_str()), ("left", LEFT_RUN));
+    assert_eq!(records.len() as u64, procedures);
+    let Message::ProcedureRecords(f) = wire::decode(&forged("left", LEFT_RUN)).unwrap() else {
+        unreachable!()
+    };
+    for (i, r) in records.iter().enumerate() {
+        assert_eq!(r.seq, i as u64);
+        assert_ne!(
+            r.subgoals, f.records[0].subgoals,
+            "record {i} is the forged one"
+        );
+    }
 }
