@@ -31,6 +31,25 @@ fn no_record_lost(dir: &Scratch) {
     assert!(stored.iter().enumerate().all(|(i, r)| r.seq == i as u64));
 }
 
+/// The iterations of the run in `dir` at which a teacher's demonstration was imitated (an
+/// episode whose strategy is a teacher's: one that got no answer counts as autonomous action,
+/// choices.csv's `unanswered` naming the teacher).
+fn answered_iterations(dir: &Scratch) -> Vec<usize> {
+    let text = std::fs::read_to_string(dir.0.join("right/choices.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let teacher = !f[4].starts_with("autonomous_");
+            teacher.then(|| f[2].parse().unwrap())
+        })
+        .collect()
+}
+
+/// How long past the agent's demonstration timeout (200 ms) a request may take before the test
+/// calls it hung: scheduling on a loaded 2-core machine, not the protocol.
+const SLACK: Duration = Duration::from_millis(400);
+
 #[test]
 fn the_broker_killed_and_restarted_loses_no_record() {
     let dir = Scratch::new("faults-broker");
@@ -79,22 +98,52 @@ fn a_cut_link_is_restored_and_loses_no_record() {
     wait_iterations(&mut a, at_cut + 2000);
     proxy.restore();
     let at_restore = last_iteration(&a);
-    wait_iterations(&mut a, at_restore + 5000);
+    // zenoh reconnects on its retry schedule (up to seconds); the agent says when a teacher
+    // answers again (a line more than before the restore).
+    let said = |a: &support::procs::Proc| a.log_text().matches("answers again").count();
+    let before = said(&a);
+    let t = Instant::now();
+    while said(&a) == before {
+        assert!(
+            t.elapsed() < Duration::from_secs(30),
+            "no teacher answers within 30 s of the restore:\n{}",
+            a.log_text()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let back = last_iteration(&a);
+    wait_iterations(&mut a, back + 3000);
     assert!(a.terminate(READY), "agent:\n{}", a.log_text());
     assert!(b.terminate(READY), "broker:\n{}", b.log_text());
     no_record_lost(&dir);
     let agent = json(&dir.0.join("right/summary.json"));
     assert!(agent["fleet"]["requests"]["failed"].as_u64().unwrap() > 0);
+    // The logged iterations lag the run by up to 1,000 (the agent logs every 1,000): these
+    // windows lie surely within the cut, and surely after the restore.
+    let answered = answered_iterations(&dir);
+    let during = answered
+        .iter()
+        .filter(|&&i| i >= at_cut + 1000 && i < at_restore)
+        .count();
+    let after = answered.iter().filter(|&&i| i >= at_restore + 1000).count();
+    assert_eq!(during, 0, "no teacher answers through a cut link");
+    assert!(
+        after > 0,
+        "the learner uses its teachers again once the link is back: {} answered episodes, none after {}",
+        answered.len(),
+        at_restore + 1000
+    );
 }
 
 /// A teacher of the test's own (raw zenoh) that holds every request and never answers, then
-/// goes away with requests pending: the broker answers Timeout after 150 ms, the learner
-/// falls back, and no request waits past its own 200 ms by much.
+/// goes away with requests pending: the broker answers Timeout after 150 ms (and counts it),
+/// the learner falls back, no request waits past its own 200 ms by more than [`SLACK`], and no
+/// record is lost.
 #[test]
 fn a_teacher_gone_with_requests_pending_hangs_no_request() {
     let dir = Scratch::new("faults-teacher");
     let ep = endpoint(free_port());
-    let _b = broker(&dir, &ep);
+    let mut b = broker(&dir, &ep);
     let _t = teacher(&dir, &ep, "teachers", &["--only", "ActionTeacher0"]);
     let s = session(&ep);
     wait_registry(&s, |l| l.len() == 1, READY);
@@ -151,6 +200,17 @@ fn a_teacher_gone_with_requests_pending_hangs_no_request() {
             .unwrap()
             > 0
     );
-    assert!(req["max_us"].as_u64().unwrap() < 2_000_000, "{req}");
+    let bound = Duration::from_millis(200) + SLACK;
+    assert!(
+        req["max_us"].as_u64().unwrap() < bound.as_micros() as u64,
+        "no request past {bound:?}: {req}"
+    );
     drop(held);
+    assert!(b.terminate(READY), "broker:\n{}", b.log_text());
+    let broker = json(&dir.0.join("broker/summary.json"));
+    assert!(
+        broker["timeouts"].as_u64().unwrap() > 0,
+        "the held requests were the broker's timeouts: {broker}"
+    );
+    no_record_lost(&dir);
 }

@@ -54,6 +54,8 @@ const RANGE_SLACK: f64 = 1e-9;
 struct Complaints {
     last: Option<Instant>,
     unsaid: u64,
+    /// Failed requests since its last answer: its next answer says it is back.
+    since_answer: u64,
 }
 
 /// What a learner's remote requests did, over all its remote teachers.
@@ -204,6 +206,7 @@ impl RemoteTeacher {
     /// Logs a failed request: at once the first time, then at most every [`COMPLAIN_EVERY`].
     fn complain(&self, e: &TeacherError) {
         let mut c = self.complaints.lock().unwrap_or_else(|p| p.into_inner());
+        c.since_answer += 1;
         if c.last.is_some_and(|t| t.elapsed() < COMPLAIN_EVERY) {
             c.unsaid += 1;
             return;
@@ -216,6 +219,19 @@ impl RemoteTeacher {
             ),
         }
         c.last = Some(Instant::now());
+    }
+
+    /// An answer: after failed requests, says that the teacher answers again.
+    fn answered(&self) {
+        let mut c = self.complaints.lock().unwrap_or_else(|p| p.into_inner());
+        if c.since_answer > 0 {
+            tracing::info!(
+                "teacher {} answers again, after {} failed requests",
+                self.info.name,
+                c.since_answer
+            );
+            *c = Complaints::default();
+        }
     }
 
     fn ask(&self, space: Space, goal: &[f64]) -> Result<Demo, TeacherError> {
@@ -268,8 +284,9 @@ impl Teacher for RemoteTeacher {
             r.is_ok(),
             t.elapsed().as_micros().min(u64::MAX as u128) as u64,
         );
-        if let Err(e) = &r {
-            self.complain(e);
+        match &r {
+            Ok(_) => self.answered(),
+            Err(e) => self.complain(e),
         }
         r
     }
