@@ -1,7 +1,9 @@
 //! The fuzz job: every decoder of sgim fed mutated valid inputs for a bounded time.
 //!
-//!     cargo bench -p fuzz --bench fuzz -- --seconds 120 [--only NAME]... [--seed S]
+//!     cargo bench -p fuzz --bench fuzz -- --seconds 120 [--only NAME]... [--seed S] [--save-panics DIR]
 //!
+//! `--save-panics DIR` writes each target's first panicking input to DIR/TARGET.bin, to keep as
+//! a regression test (the corrupt MCAP file of `broker/tests/data/` came from it).
 //! (`FUZZ_SECONDS` sets the default of 10 s per target.) It prints a table (decoder, cases,
 //! refused, accepted, panics, seconds) and exits non-zero on a panic or a refused seed. Run
 //! without `--bench` (`cargo test --benches`), each target only runs its seeds and 20 cases.
@@ -441,6 +443,7 @@ fn main() {
         .map(|s| s.parse().expect("--seed S"))
         .unwrap_or(1);
     let only = value("--only");
+    let save = value("--save-panics").last().map(std::path::PathBuf::from);
     let (budget, min_cases) = if bench {
         (Duration::from_secs_f64(seconds), 0)
     } else {
@@ -471,6 +474,16 @@ fn main() {
                 .map(|p| format!(" (first: {p})"))
                 .unwrap_or_default()
         );
+        if let (Some(dir), Some(input)) = (&save, &f.first_panic_input) {
+            let file = dir.join(format!("{}.bin", f.name.replace(' ', "-")));
+            std::fs::create_dir_all(dir).unwrap();
+            std::fs::write(&file, input).unwrap();
+            eprintln!(
+                "{}: first panicking input saved to {}",
+                f.name,
+                file.display()
+            );
+        }
         all.push(f);
     }
     let _ = std::fs::remove_dir_all(&scratch);

@@ -48,6 +48,9 @@ pub struct Figures {
     pub seeds_refused: u64,
     /// The first panic's message and the input's length.
     pub first_panic: Option<String>,
+    /// The first panicking input itself (when it was held in memory), to keep as a regression
+    /// case (`--save-panics DIR`).
+    pub first_panic_input: Option<Vec<u8>>,
 }
 
 const INTERESTING_BYTES: &[u8] = &[
@@ -242,9 +245,9 @@ pub fn run(target: &mut Target, budget: Duration, min_cases: u64, seed: u64) -> 
             Input::Bytes(b) => b.len(),
             Input::Size(n) => *n,
         };
-        let r = catch_unwind(AssertUnwindSafe(|| match input {
-            Input::Bytes(b) => (target.run)(&b),
-            Input::Size(n) => (target.oversize.as_mut().unwrap())(n),
+        let r = catch_unwind(AssertUnwindSafe(|| match &input {
+            Input::Bytes(b) => (target.run)(b),
+            Input::Size(n) => (target.oversize.as_mut().unwrap())(*n),
         }));
         f.slowest_ms = f.slowest_ms.max(t.elapsed().as_secs_f64() * 1e3);
         f.cases += 1;
@@ -271,6 +274,9 @@ pub fn run(target: &mut Target, budget: Duration, min_cases: u64, seed: u64) -> 
                         .clone()
                         .unwrap_or_default();
                     f.first_panic = Some(format!("{msg} at {at} (input of {len} bytes)"));
+                    if let Input::Bytes(b) = input {
+                        f.first_panic_input = Some(b);
+                    }
                 }
                 false
             }
