@@ -1,4 +1,4 @@
-//! Fleet processes for tests: free ports on 127.0.0.1, processes that are waited for until they
+//! Fleet processes for tests: free ports on 127.0.0.1 ([`free_port`]), processes that are waited for until they
 //! say they serve, killed when dropped, and whose logs are printed when a test fails.
 
 use std::io::{BufRead, BufReader};
@@ -7,24 +7,40 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-/// A TCP port free on 127.0.0.1 now (bound then released), never one this test process has
-/// handed out before: the tests of one binary run in parallel, and a port released here may be
-/// given again before the process it was meant for binds it. (A port taken meanwhile by
-/// another program is still possible: issue 16, item 11.)
+/// A TCP port free on 127.0.0.1 now, never one this test process has handed out before, and
+/// outside the kernel's ephemeral range. The port is released before the process it is meant
+/// for binds it; in between, the likeliest thief is an outgoing connection (every zenoh client's
+/// is one), which always takes an ephemeral port: so none is handed out here. The tests of one
+/// binary run in parallel (the list of ports given keeps them apart), and each test process
+/// starts its search at a place of its own (its pid), so that two test binaries run at once
+/// rarely try the same ports. What is left: another program binding that very port in between.
 pub fn free_port() -> u16 {
     static GIVEN: std::sync::Mutex<Vec<u16>> = std::sync::Mutex::new(Vec::new());
     let mut given = GIVEN.lock().unwrap_or_else(|p| p.into_inner());
-    loop {
-        let port = std::net::TcpListener::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port();
-        if !given.contains(&port) {
+    let (low, high) = non_ephemeral_ports();
+    let span = u32::from(high - low);
+    let start = std::process::id().wrapping_mul(7919) % span;
+    for i in 0..span {
+        let port = low + ((start + i) % span) as u16;
+        if given.contains(&port) {
+            continue;
+        }
+        if std::net::TcpListener::bind(("127.0.0.1", port)).is_ok() {
             given.push(port);
             return port;
         }
     }
+    panic!("no free port in {low}..{high}");
+}
+
+/// The ports below the kernel's ephemeral range (`/proc/sys/net/ipv4/ip_local_port_range`,
+/// 32768 to 60999 by default on Linux), from 10000 up.
+fn non_ephemeral_ports() -> (u16, u16) {
+    let first_ephemeral = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<u16>().ok())
+        .unwrap_or(32768);
+    (10000, first_ephemeral.max(10001))
 }
 
 pub fn endpoint(port: u16) -> String {
