@@ -5,9 +5,10 @@
 //!
 //! 8 learners (4 right arms, 4 left arms, half of them asking the live-transfer teacher too) and
 //! 6 teacher processes against one broker for SGIM_SOAK_SECONDS (default 120) seconds; then every
-//! agent is stopped. Checked: every request was answered or failed over to autonomous
-//! exploration (answered + failed = requests), no request waited much past its timeout, every
-//! agent's records are on the broker's disk, and the resident memory of every process stays
+//! agent is stopped, with timeouts long enough that a timeout is a hang. Checked: the broker
+//! timed out no request and refused no frame; every failed request has its reason, and the only
+//! reason is the live-transfer teacher's NoTeacher (every expert is live throughout); every
+//! agent's records are on the broker's disk; the resident memory of every process stays
 //! bounded (sampled every 5 s). Prints a table of the figures.
 
 mod support;
@@ -53,7 +54,8 @@ fn a_short_soak_of_2_learners_and_6_teachers() {
 fn soak(name: &str, learners: usize, seconds: u64) {
     let dir = Scratch::new(name);
     let ep = endpoint(free_port());
-    let mut procs: Vec<Proc> = vec![broker(&dir, &ep)];
+    // Timeouts long enough that a timeout is a hang, not load: so that there must be none.
+    let mut procs: Vec<Proc> = vec![broker_with(&dir, &ep, &PATIENT_BROKER)];
     let right = "configs/setups/simulation.toml";
     let left = "configs/setups/left-arm.toml";
     let split: [(&str, &str, &[&str]); 6] = [
@@ -136,6 +138,8 @@ fn soak(name: &str, learners: usize, seconds: u64) {
             "1000000",
             "--execution-sample",
             "5",
+            PATIENT_AGENT[0],
+            PATIENT_AGENT[1],
         ];
         if i % 4 < 2 {
             args.push("--live-transfer");
@@ -187,7 +191,28 @@ fn soak(name: &str, learners: usize, seconds: u64) {
             on_disk
         );
         assert_eq!(ans + fail, req);
-        assert!(r["max_us"].as_u64().unwrap() < 2_000_000, "{r}");
+        // Every failure has its reason, and the only one allowed is the live-transfer
+        // teacher's NoTeacher (no other learner has reached that space yet): every expert is
+        // live throughout.
+        let failures = r["failures"].as_object().unwrap();
+        let explained: u64 = failures.values().map(|v| v.as_u64().unwrap()).sum();
+        assert_eq!(explained, fail, "{r}");
+        let live_transfer = s["teacher_failures"]["LiveTransfer"].as_u64().unwrap_or(0);
+        assert_eq!(
+            failures
+                .get("NoTeacher")
+                .and_then(|v| v.as_u64())
+                .unwrap_or(0),
+            live_transfer,
+            "{}: {r}, {}",
+            a.name,
+            s["teacher_failures"]
+        );
+        assert_eq!(
+            fail, live_transfer,
+            "{}: failures other than LiveTransfer's: {r}",
+            a.name
+        );
         assert_eq!(
             s["fleet"]["acknowledged_records"].as_u64().unwrap(),
             records
@@ -198,6 +223,8 @@ fn soak(name: &str, learners: usize, seconds: u64) {
         "broker: {} demo requests, {} answered, {} timeouts, {} live answers, {} bad frames",
         b["demo_requests"], b["answered"], b["timeouts"], b["live_answered"], b["bad_frames"]
     );
+    assert_eq!(b["timeouts"], 0, "{b}");
+    assert_eq!(b["bad_frames"], 0, "{b}");
     println!(
         "{:<22} {:>8} {:>8} {:>8}",
         "process", "rss first", "max", "last"

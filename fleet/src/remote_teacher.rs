@@ -70,19 +70,26 @@ pub struct RequestCounts {
     pub requests: u64,
     pub answered: u64,
     pub failed: u64,
+    /// The failed requests by why: `no_reply` (nothing within the timeout), `bad_answer` (an
+    /// answer that does not fit the request or this robot), `bad_frame` (one that does not
+    /// decode), `transport` (zenoh could not send), `zenoh_error` (an error reply of zenoh's),
+    /// or the code of the `Error` the broker or teacher answered (`NoTeacher`, `Timeout`...).
+    pub failures: std::collections::BTreeMap<String, u64>,
     /// Wall time of every request, answered or not (microseconds).
     pub max_us: u64,
     pub total_us: u64,
 }
 
 impl RequestStats {
-    fn note(&self, ok: bool, us: u64) {
+    fn note(&self, failure: Option<&str>, us: u64) {
         let mut s = self.counts.lock().unwrap_or_else(|p| p.into_inner());
         s.requests += 1;
-        if ok {
-            s.answered += 1;
-        } else {
-            s.failed += 1;
+        match failure {
+            None => s.answered += 1,
+            Some(why) => {
+                s.failed += 1;
+                *s.failures.entry(why.to_string()).or_default() += 1;
+            }
         }
         s.max_us = s.max_us.max(us);
         s.total_us += us;
@@ -234,7 +241,12 @@ impl RemoteTeacher {
         }
     }
 
-    fn ask(&self, space: Space, goal: &[f64]) -> Result<Demo, TeacherError> {
+    /// A request's failure: its kind (for [`RequestCounts::failures`]) and the error.
+    fn failure(&self, kind: &str, reason: impl Into<String>) -> (String, TeacherError) {
+        (kind.to_string(), self.unavailable(reason))
+    }
+
+    fn ask(&self, space: Space, goal: &[f64]) -> Result<Demo, (String, TeacherError)> {
         let request_id = self.next_id.fetch_add(1, Ordering::Relaxed);
         let m = Message::DemoRequest(DemoRequest {
             request_id,
@@ -255,18 +267,34 @@ impl RemoteTeacher {
                 t.demo_spin,
             ),
         }
-        .map_err(|e| self.unavailable(e.to_string()))?;
+        .map_err(|e| {
+            let kind = match &e {
+                crate::FleetError::Refused { what, .. } if what == "nothing" => "no_reply",
+                crate::FleetError::Refused { .. } => "zenoh_error",
+                crate::FleetError::Wire(_) => "bad_frame",
+                _ => "transport",
+            };
+            self.failure(kind, e.to_string())
+        })?;
         match reply {
             Message::DemoReply(r) if r.request_id == request_id && r.space == space => {
-                let d = r.to_demo().map_err(|e| self.unavailable(e.to_string()))?;
-                self.fits(&d).map_err(|e| self.unavailable(e))?;
+                let d = r
+                    .to_demo()
+                    .map_err(|e| self.failure("bad_answer", e.to_string()))?;
+                self.fits(&d).map_err(|e| self.failure("bad_answer", e))?;
                 Ok(d)
             }
-            Message::Error(e) => Err(self.unavailable(format!("{:?}: {}", e.code, e.message))),
-            other => Err(self.unavailable(format!(
-                "answered {} (request {request_id} for {space})",
-                exchange::message_name(&other)
-            ))),
+            Message::Error(e) => Err(self.failure(
+                &format!("{:?}", e.code),
+                format!("{:?}: {}", e.code, e.message),
+            )),
+            other => Err(self.failure(
+                "bad_answer",
+                format!(
+                    "answered {} (request {request_id} for {space})",
+                    exchange::message_name(&other)
+                ),
+            )),
         }
     }
 }
@@ -280,15 +308,19 @@ impl Teacher for RemoteTeacher {
         check_request(&self.info, space, goal)?;
         let t = Instant::now();
         let r = self.ask(space, goal);
-        self.stats.note(
-            r.is_ok(),
-            t.elapsed().as_micros().min(u64::MAX as u128) as u64,
-        );
-        match &r {
-            Ok(_) => self.answered(),
-            Err(e) => self.complain(e),
+        let us = t.elapsed().as_micros().min(u64::MAX as u128) as u64;
+        self.stats
+            .note(r.as_ref().err().map(|(kind, _)| kind.as_str()), us);
+        match r {
+            Ok(d) => {
+                self.answered();
+                Ok(d)
+            }
+            Err((_, e)) => {
+                self.complain(&e);
+                Err(e)
+            }
         }
-        r
     }
 
     /// Asked of the teacher directly (the Teachers baseline preloads it at start); empty, with a
