@@ -159,14 +159,10 @@ pub fn querier(
         .map_err(|e| FleetError::zenoh(format!("querier {key}"), e))
 }
 
-/// The first reply of `replies`, polled for during `spin` before the thread sleeps on it.
-///
-/// Why poll: a thread that sleeps on each answer leaves its core idle, and on a virtual machine
-/// the host hands an idle core to others; the learner comes back to cold caches and computes
-/// slower. Measured with `sgim agent` against `sgim run` at 25,000 iterations on a 2-core VM:
-/// sleeping at once, the agent's computing (its time less its waiting) took 6 to 40 % longer
-/// than the one-process learner's; polling, from 14 % less to 8 % more, which is this machine's
-/// noise (docs/fleet.md, "Latency").
+/// The first reply of `replies`, polled for during `spin` before the thread sleeps on it: a
+/// thread that sleeps on each answer leaves its core idle, a virtual machine's host hands the
+/// core to others, and the learner comes back to cold caches (measured: docs/fleet.md,
+/// "Latency").
 fn first_reply(
     key: &str,
     replies: zenoh::handlers::FifoChannelHandler<zenoh::query::Reply>,
