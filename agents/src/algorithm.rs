@@ -98,6 +98,9 @@ pub struct LearnerParams {
     pub regression_sigma_output: f64,
     /// Ridge on the regression's slopes, relative to its total weight.
     pub regression_ridge: f64,
+    /// Interest also for every outcome the episode reached, not only for its goal (the paper's
+    /// hindsight, 3.3.2); false for comparison.
+    pub hindsight: bool,
     /// Competence cap.
     pub d_thres: f64,
     pub costs: Costs,
@@ -126,6 +129,7 @@ impl Default for LearnerParams {
             regression_sigma: 0.1,
             regression_sigma_output: 0.1,
             regression_ridge: 1e-3,
+            hindsight: true,
             d_thres: 5.0,
             costs: Costs::default(),
             window: 20,

@@ -444,6 +444,9 @@ impl Learner {
             strategy,
             interest(goal_before, goal_after, cost),
         );
+        if !self.params.hindsight {
+            return;
+        }
         for (s, o, before) in reached {
             if self.world.has_space(s) {
                 let on = self.world.bounds(s).normalise(&o);

@@ -344,3 +344,48 @@ fn a_refusal_adds_one_value_of_zero_for_the_teacher() {
     assert!(refusals > 0, "no refusal in 2,000 iterations");
     assert!(added > 0, "no refusal added a value ({refusals} refusals)");
 }
+
+/// `hindsight = false` (the ablation's): an episode adds one interest value, for its goal (two
+/// when a refused teacher's zero comes first); with hindsight, episodes that reach outcomes
+/// add one more for each (paper, 3.3.2).
+#[test]
+fn without_hindsight_only_the_goal_gets_an_interest_value() {
+    let ctx = context("simulation");
+    let world = ctx.setup.world();
+    let points = |l: &Learner| -> usize {
+        world
+            .spaces()
+            .iter()
+            .map(|&sp| {
+                l.interest_map()
+                    .regions(sp)
+                    .iter()
+                    .map(|r| r.len())
+                    .sum::<usize>()
+            })
+            .sum()
+    };
+    for hindsight in [false, true] {
+        let mut algorithm = AlgorithmConfig::shipped("SGIM-PB").unwrap();
+        algorithm.params.hindsight = hindsight;
+        let mut learner = Learner::new(world.clone(), algorithm, &ctx.teachers, None, 3).unwrap();
+        let mut more = 0;
+        for _ in 0..1000 {
+            let before = points(&learner);
+            let r = learner.step().unwrap().unwrap();
+            let added = points(&learner) - before;
+            let goal_only = 1 + usize::from(r.teacher_refused);
+            if hindsight {
+                more += usize::from(added > goal_only);
+            } else {
+                assert_eq!(added, goal_only, "{r:?}");
+            }
+        }
+        if hindsight {
+            assert!(
+                more > 100,
+                "hindsight added values in {more} episodes of 1,000"
+            );
+        }
+    }
+}
