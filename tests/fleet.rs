@@ -173,41 +173,6 @@ fn a_teacher_started_during_a_run_is_found_and_used() {
     assert_eq!(answered("ProceduralTeacher2"), 0, "it never came");
 }
 
-/// The `info` queryable of a teacher served by the test's own session: a procedural teacher of
-/// omega1 named `name`.
-fn announce_omega1(s: &zenoh::Session, name: &'static str) -> zenoh::query::Queryable<()> {
-    use common::teacher::TeacherKind;
-    use common::wire::TeacherAnnouncement;
-    s.declare_queryable(format!("sgim/teachers/{name}/info"))
-        .callback(move |q| {
-            let a = TeacherAnnouncement {
-                name: name.into(),
-                kind: TeacherKind::Procedure,
-                domains: vec![Space::Omega1],
-            };
-            let m = wire::encode(&Message::TeacherAnnouncement(a)).unwrap();
-            q.reply(q.key_expr().clone(), m).wait().unwrap();
-        })
-        .wait()
-        .unwrap()
-}
-
-/// What such a teacher demonstrates for an omega1 goal: push the first object to the goal,
-/// then touch the goal (omega1 through omega0).
-fn omega1_procedure(r: &DemoRequest, teacher: &str) -> Message {
-    use common::wire::{DemoBody, DemoReply};
-    Message::DemoReply(DemoReply {
-        request_id: r.request_id,
-        teacher: teacher.into(),
-        space: r.space,
-        outcome: r.goal.clone(),
-        demo: DemoBody::Procedure {
-            spaces: [Space::Omega0, Space::Omega0],
-            subgoals: [vec![0.25, -0.10], r.goal.clone()],
-        },
-    })
-}
-
 fn error_code(m: &Message) -> ErrorCode {
     match m {
         Message::Error(e) => e.code,
@@ -387,39 +352,7 @@ fn a_new_kind_of_teacher_process_joins_the_fleet() {
         |l| l == ["MyTeacher".to_string()],
         Duration::from_secs(5),
     );
-    let mut a = Proc::start(
-        "agent",
-        &dir.0,
-        &[
-            "agent",
-            "--name",
-            "right",
-            "--setup",
-            SIMULATION,
-            "--algorithm",
-            "SGIM-PB",
-            "--iterations",
-            "3000",
-            "--seed",
-            "4",
-            "--out",
-            &dir.path("right"),
-            "--connect",
-            &ep,
-            "--no-record",
-            "--extra-teacher",
-            "MyTeacher:procedure:omega1",
-            PATIENT_AGENT[0],
-            PATIENT_AGENT[1],
-        ],
-    );
-    a.wait_ready(READY);
-    assert!(
-        a.wait_exit(Duration::from_secs(120)),
-        "agent:\n{}",
-        a.log_text()
-    );
-    let summary = json(&dir.0.join("right/summary.json"));
+    let (_agent, summary) = run_agent_asking(&dir, &ep, "MyTeacher:procedure:omega1");
     let asked = summary["teacher_requests"]["MyTeacher"]
         .as_u64()
         .unwrap_or(0);
@@ -486,39 +419,7 @@ fn answers_outside_a_space_are_refused_and_logged() {
         |l| l == ["FarTeacher".to_string()],
         Duration::from_secs(5),
     );
-    let mut a = Proc::start(
-        "agent",
-        &dir.0,
-        &[
-            "agent",
-            "--name",
-            "right",
-            "--setup",
-            SIMULATION,
-            "--algorithm",
-            "SGIM-PB",
-            "--iterations",
-            "3000",
-            "--seed",
-            "4",
-            "--out",
-            &dir.path("right"),
-            "--connect",
-            &ep,
-            "--no-record",
-            "--extra-teacher",
-            "FarTeacher:procedure:omega1",
-            PATIENT_AGENT[0],
-            PATIENT_AGENT[1],
-        ],
-    );
-    a.wait_ready(READY);
-    assert!(
-        a.wait_exit(Duration::from_secs(120)),
-        "agent:\n{}",
-        a.log_text()
-    );
-    let summary = json(&dir.0.join("right/summary.json"));
+    let (a, summary) = run_agent_asking(&dir, &ep, "FarTeacher:procedure:omega1");
     let served = served.load(std::sync::atomic::Ordering::Relaxed);
     let failed = summary["teacher_failures"]["FarTeacher"]
         .as_u64()

@@ -73,39 +73,7 @@ fn a_python_teacher_is_asked_and_malformed_frames_are_refused() {
         Duration::from_secs(10),
     );
 
-    let mut a = Proc::start(
-        "agent",
-        &dir.0,
-        &[
-            "agent",
-            "--name",
-            "right",
-            "--setup",
-            SIMULATION,
-            "--algorithm",
-            "SGIM-PB",
-            "--iterations",
-            "3000",
-            "--seed",
-            "4",
-            "--out",
-            &dir.path("right"),
-            "--connect",
-            &ep,
-            "--no-record",
-            "--extra-teacher",
-            "PyTeacher:procedure:omega1",
-            PATIENT_AGENT[0],
-            PATIENT_AGENT[1],
-        ],
-    );
-    a.wait_ready(READY);
-    assert!(
-        a.wait_exit(Duration::from_secs(120)),
-        "agent:\n{}",
-        a.log_text()
-    );
-    let summary = json(&dir.0.join("right/summary.json"));
+    let (_agent, summary) = run_agent_asking(&dir, &ep, "PyTeacher:procedure:omega1");
     let count = |what: &str| summary[what]["PyTeacher"].as_u64().unwrap_or(0);
     let answered =
         count("teacher_requests") - count("teacher_refusals") - count("teacher_failures");

@@ -56,21 +56,7 @@ fn forged(learner: &str, run: &str) -> Vec<u8> {
 /// its demo valid demonstrations; then its token. What a member teacher declares and a learner
 /// must not be able to.
 fn serve_teacher(s: &zenoh::Session, name: &'static str) -> Vec<Box<dyn std::any::Any>> {
-    use common::teacher::TeacherKind;
-    use common::wire::{DemoBody, DemoReply, TeacherAnnouncement};
-    let info = s
-        .declare_queryable(keys::teacher_info(name).unwrap())
-        .callback(move |q| {
-            let a = TeacherAnnouncement {
-                name: name.into(),
-                kind: TeacherKind::Procedure,
-                domains: vec![Space::Omega1],
-            };
-            let m = wire::encode(&Message::TeacherAnnouncement(a)).unwrap();
-            let _ = q.reply(q.key_expr().clone(), m).wait();
-        })
-        .wait()
-        .unwrap();
+    let info = announce_omega1(s, name);
     let demo = s
         .declare_queryable(keys::teacher_demo(name).unwrap())
         .callback(move |q| {
@@ -79,19 +65,8 @@ fn serve_teacher(s: &zenoh::Session, name: &'static str) -> Vec<Box<dyn std::any
             else {
                 return;
             };
-            let m = Message::DemoReply(DemoReply {
-                request_id: r.request_id,
-                teacher: name.into(),
-                space: r.space,
-                outcome: r.goal.clone(),
-                demo: DemoBody::Procedure {
-                    spaces: [Space::Omega0, Space::Omega0],
-                    subgoals: [vec![0.25, -0.10], r.goal.clone()],
-                },
-            });
-            let _ = q
-                .reply(q.key_expr().clone(), wire::encode(&m).unwrap())
-                .wait();
+            let m = wire::encode(&omega1_procedure(&r, name)).unwrap();
+            let _ = q.reply(q.key_expr().clone(), m).wait();
         })
         .wait()
         .unwrap();

@@ -11,8 +11,6 @@ import json
 import random
 import struct
 
-import zenoh
-
 import sgim_wire as wire
 
 
@@ -46,12 +44,7 @@ def main():
     p.add_argument("--query", action="append", default=[], help="a queryable's key")
     p.add_argument("--put", action="append", default=[], help="a subscribed key")
     a = p.parse_args()
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"client"')
-    conf.insert_json5("connect/endpoints", json.dumps([a.connect]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("scouting/gossip/enabled", "false")
-    session = zenoh.open(conf)
+    session = wire.open_client(a.connect)
     frames = bad_frames()
     report = {"sent": len(frames), "queries": {}, "puts": {}}
     for key in a.query:

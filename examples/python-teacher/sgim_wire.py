@@ -1,6 +1,7 @@
 """The fleet's frames, written from docs/protocol.md alone: a 2-byte version, then one Message
 in bincode 2's layout with fixed-size little-endian integers. Only what a teacher needs."""
 
+import json
 import math
 import struct
 
@@ -150,3 +151,16 @@ def decode_error(data):
     if r.u32() != ERROR:
         return None
     return r.u64(), r.u32(), r.string()
+
+
+def open_client(connect):
+    """A zenoh session, client of the broker's router at `connect`, never multicasting (a fleet
+    names its endpoints: docs/fleet.md)."""
+    import zenoh
+
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", json.dumps([connect]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", "false")
+    return zenoh.open(conf)

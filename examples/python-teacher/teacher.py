@@ -12,8 +12,6 @@ import signal
 import sys
 import threading
 
-import zenoh
-
 import sgim_wire as wire
 
 OMEGA0, OMEGA1 = 0, 1
@@ -30,13 +28,7 @@ def main():
     counts = {"served": 0, "refused": 0}
     lock = threading.Lock()
 
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"client"')
-    conf.insert_json5("connect/endpoints", json.dumps([a.connect]))
-    # Never multicast: a fleet names its endpoints (docs/fleet.md).
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("scouting/gossip/enabled", "false")
-    session = zenoh.open(conf)
+    session = wire.open_client(a.connect)
     base = f"sgim/teachers/{a.name}"
 
     def on_info(query):

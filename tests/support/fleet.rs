@@ -171,3 +171,82 @@ pub fn raw_ask(s: &zenoh::Session, key: &str, frame: Vec<u8>) -> common::wire::M
     let sample = reply.result().expect("an ok reply");
     common::wire::decode(&sample.payload().to_bytes()).unwrap()
 }
+
+/// Runs to its end an SGIM-PB agent `right` of 3,000 iterations (seed 4), with patient timeouts,
+/// that may also ask the teacher `extra` (`NAME:KIND:SPACES`); returns it (for its log) and its
+/// summary.
+pub fn run_agent_asking(dir: &Scratch, ep: &str, extra: &str) -> (Proc, Value) {
+    let out = dir.path("right");
+    let mut a = Proc::start(
+        "agent",
+        &dir.0,
+        &[
+            "agent",
+            "--name",
+            "right",
+            "--setup",
+            SIMULATION,
+            "--algorithm",
+            "SGIM-PB",
+            "--iterations",
+            "3000",
+            "--seed",
+            "4",
+            "--out",
+            &out,
+            "--connect",
+            ep,
+            "--no-record",
+            "--extra-teacher",
+            extra,
+            PATIENT_AGENT[0],
+            PATIENT_AGENT[1],
+        ],
+    );
+    a.wait_ready(READY);
+    assert!(
+        a.wait_exit(Duration::from_secs(120)),
+        "agent:\n{}",
+        a.log_text()
+    );
+    let summary = json(&dir.0.join("right/summary.json"));
+    (a, summary)
+}
+
+/// The `info` queryable of a teacher served by the test's own session: a procedural teacher of
+/// omega1 named `name`.
+pub fn announce_omega1(s: &zenoh::Session, name: &'static str) -> zenoh::query::Queryable<()> {
+    use common::teacher::TeacherKind;
+    use common::wire::{Message, TeacherAnnouncement};
+    use common::Space;
+    use zenoh::Wait;
+    s.declare_queryable(format!("sgim/teachers/{name}/info"))
+        .callback(move |q| {
+            let a = TeacherAnnouncement {
+                name: name.into(),
+                kind: TeacherKind::Procedure,
+                domains: vec![Space::Omega1],
+            };
+            let m = common::wire::encode(&Message::TeacherAnnouncement(a)).unwrap();
+            q.reply(q.key_expr().clone(), m).wait().unwrap();
+        })
+        .wait()
+        .unwrap()
+}
+
+/// What such a teacher demonstrates for an omega1 goal: push the first object to the goal,
+/// then touch the goal (omega1 through omega0).
+pub fn omega1_procedure(r: &common::wire::DemoRequest, teacher: &str) -> common::wire::Message {
+    use common::wire::{DemoBody, DemoReply, Message};
+    use common::Space;
+    Message::DemoReply(DemoReply {
+        request_id: r.request_id,
+        teacher: teacher.into(),
+        space: r.space,
+        outcome: r.goal.clone(),
+        demo: DemoBody::Procedure {
+            spaces: [Space::Omega0, Space::Omega0],
+            subgoals: [vec![0.25, -0.10], r.goal.clone()],
+        },
+    })
+}
