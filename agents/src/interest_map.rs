@@ -205,7 +205,7 @@ pub struct Choice {
 }
 
 impl InterestMap {
-    /// A map with one region per space; `allowed[i][s]` says whether strategy s serves spaces[i].
+    /// A map with one region per space; `allowed[i][s]` says whether strategy s serves `spaces[i]`.
     pub fn new(
         spaces: &[Space],
         allowed: Vec<Vec<bool>>,
@@ -293,7 +293,7 @@ impl InterestMap {
 
     /// Roulette wheel on (region, strategy) interest; with probability `uniform` (or when nothing
     /// has interest yet) a uniform draw instead: a space, then a region of it, then a strategy
-    /// serving it (see [`InterestMap::uniform_space_and_strategy`]).
+    /// serving it (`uniform_space_and_strategy`).
     pub fn choose(&self, rng: &mut impl Rng) -> Option<Choice> {
         // The (space, region, strategy, interest) entries, walked rather than collected: a map
         // of thousands of regions would otherwise build a vector of hundreds of KiB at every

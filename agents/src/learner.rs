@@ -62,7 +62,8 @@ pub struct Learner {
     stats: LearnerStats,
 }
 
-/// What a checkpoint keeps of a learner (borrowed when written; see [`crate::checkpoint`]):
+/// What a checkpoint keeps of a learner (borrowed when written; the runner crate's `checkpoint`
+/// module writes it):
 /// its iteration, generator, counters, memory and interest map. Its world, driver, strategies
 /// and teachers come from the run's setup and algorithm again.
 #[derive(serde::Serialize)]

@@ -13,7 +13,7 @@ pub struct BrokerConfig {
     pub info_timeout: Duration,
     /// How many times the registry asks a new teacher for its announcement before it gives up
     /// on it (a teacher may declare its token before its queryables); the waits between tries
-    /// double from [`FIRST_RETRY`].
+    /// double from 100 ms (`FIRST_RETRY`).
     pub info_tries: u32,
     /// When a failing teacher leaves the round robin, and for how long.
     pub bench: crate::registry::Bench,

@@ -18,7 +18,7 @@ pub enum TeacherKind {
 }
 
 /// A procedure (paper, section 3.2): a pair of subgoals in a pair of outcome spaces. Carrying it out
-/// means executing M(subgoals[0]) then M(subgoals[1]).
+/// means executing M(`subgoals[0]`) then M(`subgoals[1]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Procedure {
     pub spaces: [Space; 2],

@@ -106,7 +106,7 @@ pub fn ask(
 }
 
 /// [`ask`], polling for the reply during `spin` before sleeping on it (what a learner does for a
-/// demonstration: see [`first_reply`]).
+/// demonstration: see `first_reply`).
 pub fn ask_polling(
     session: &Session,
     key: &str,

@@ -50,7 +50,7 @@ pub struct ServerCounts {
     pub repertoire_queries: u64,
 }
 
-/// Teachers being served; dropping it (or [`TeacherServer::stop`]) withdraws them.
+/// Teachers being served; dropping it withdraws them.
 pub struct TeacherServer {
     names: Vec<String>,
     counters: Arc<Counters>,
