@@ -184,26 +184,12 @@ fn strangers_are_refused_and_members_keep_to_their_part() {
     let live = fleet::launch::live_teachers(&watcher).unwrap();
     assert_eq!(live, both);
     // A learner of the fleet learns with its teachers and stores its records as usual.
-    let mut a = Proc::start(
-        "agent",
-        &dir.0,
-        &[
-            "agent",
-            "--name",
-            "left",
-            "--setup",
-            SIMULATION,
-            "--algorithm",
-            "SGIM-PB",
-            "--iterations",
-            "1000",
-            "--seed",
-            "5",
-            "--out",
-            &dir.path("left"),
-            "--connect",
-            &ep,
-            "--no-record",
+    let left = AgentSpec {
+        name: "left",
+        algorithm: "SGIM-PB",
+        iterations: "1000",
+        seed: "5",
+        extra: &[
             "--credentials",
             &creds,
             "--user",
@@ -211,14 +197,9 @@ fn strangers_are_refused_and_members_keep_to_their_part() {
             PATIENT_AGENT[0],
             PATIENT_AGENT[1],
         ],
-    );
-    a.wait_ready(READY);
-    assert!(
-        a.wait_exit(Duration::from_secs(120)),
-        "agent:\n{}",
-        a.log_text()
-    );
-    let agent = json(&dir.0.join("left/summary.json"));
+    };
+    let mut a = left.start(&dir, &ep);
+    let agent = left.finish(&mut a, &dir);
     assert!(
         agent["teacher_requests"]["ActionTeacher0"]
             .as_u64()

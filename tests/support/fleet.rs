@@ -105,36 +105,75 @@ pub fn teacher(dir: &Scratch, ep: &str, name: &str, extra: &[&str]) -> Proc {
     t
 }
 
-/// A right-arm SGIM-PB agent far longer than the test lets it run: the test stops it.
-pub fn long_agent(dir: &Scratch, ep: &str) -> Proc {
-    let mut a = Proc::start(
-        "agent",
-        &dir.0,
-        &[
+/// What the fleet tests' agents share: learner `name` of the simulation setup running
+/// `algorithm` for `iterations` from `seed`, writing to `dir/name`, a client of `ep`, no record;
+/// then `extra`.
+pub struct AgentSpec<'a> {
+    pub name: &'a str,
+    pub algorithm: &'a str,
+    pub iterations: &'a str,
+    pub seed: &'a str,
+    pub extra: &'a [&'a str],
+}
+
+impl AgentSpec<'_> {
+    /// Its `sgim agent` arguments.
+    pub fn args(&self, dir: &Scratch, ep: &str) -> Vec<String> {
+        let mut args: Vec<String> = [
             "agent",
             "--name",
-            "right",
+            self.name,
             "--setup",
             SIMULATION,
             "--algorithm",
-            "SGIM-PB",
+            self.algorithm,
             "--iterations",
-            "10000000",
+            self.iterations,
             "--seed",
-            "3",
+            self.seed,
             "--out",
-            &dir.path("right"),
+            &dir.path(self.name),
             "--connect",
             ep,
             "--no-record",
-            "--evaluate-every",
-            "1000000",
-            "--execution-sample",
-            "5",
-        ],
-    );
-    a.wait_ready(READY);
-    a
+        ]
+        .iter()
+        .map(|a| a.to_string())
+        .collect();
+        args.extend(self.extra.iter().map(|a| a.to_string()));
+        args
+    }
+
+    /// Started, and waited for until it serves.
+    pub fn start(&self, dir: &Scratch, ep: &str) -> Proc {
+        let args = self.args(dir, ep);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let mut a = Proc::start("agent", &dir.0, &args);
+        a.wait_ready(READY);
+        a
+    }
+
+    /// Run to its end (two minutes at most); its summary.
+    pub fn finish(&self, a: &mut Proc, dir: &Scratch) -> Value {
+        assert!(
+            a.wait_exit(Duration::from_secs(120)),
+            "agent:\n{}",
+            a.log_text()
+        );
+        json(&dir.0.join(self.name).join("summary.json"))
+    }
+}
+
+/// A right-arm SGIM-PB agent far longer than the test lets it run: the test stops it.
+pub fn long_agent(dir: &Scratch, ep: &str) -> Proc {
+    AgentSpec {
+        name: "right",
+        algorithm: "SGIM-PB",
+        iterations: "10000000",
+        seed: "3",
+        extra: &["--evaluate-every", "1000000", "--execution-sample", "5"],
+    }
+    .start(dir, ep)
 }
 
 /// Runs `sgim fleet ARGS` (its `--out` folder being `dir/out`) and asserts it succeeded, showing
@@ -176,40 +215,15 @@ pub fn raw_ask(s: &zenoh::Session, key: &str, frame: Vec<u8>) -> common::wire::M
 /// that may also ask the teacher `extra` (`NAME:KIND:SPACES`); returns it (for its log) and its
 /// summary.
 pub fn run_agent_asking(dir: &Scratch, ep: &str, extra: &str) -> (Proc, Value) {
-    let out = dir.path("right");
-    let mut a = Proc::start(
-        "agent",
-        &dir.0,
-        &[
-            "agent",
-            "--name",
-            "right",
-            "--setup",
-            SIMULATION,
-            "--algorithm",
-            "SGIM-PB",
-            "--iterations",
-            "3000",
-            "--seed",
-            "4",
-            "--out",
-            &out,
-            "--connect",
-            ep,
-            "--no-record",
-            "--extra-teacher",
-            extra,
-            PATIENT_AGENT[0],
-            PATIENT_AGENT[1],
-        ],
-    );
-    a.wait_ready(READY);
-    assert!(
-        a.wait_exit(Duration::from_secs(120)),
-        "agent:\n{}",
-        a.log_text()
-    );
-    let summary = json(&dir.0.join("right/summary.json"));
+    let spec = AgentSpec {
+        name: "right",
+        algorithm: "SGIM-PB",
+        iterations: "3000",
+        seed: "4",
+        extra: &["--extra-teacher", extra, PATIENT_AGENT[0], PATIENT_AGENT[1]],
+    };
+    let mut a = spec.start(dir, ep);
+    let summary = spec.finish(&mut a, dir);
     (a, summary)
 }
 

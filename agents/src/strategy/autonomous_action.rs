@@ -6,7 +6,6 @@
 use super::{Attempt, Explorer};
 use crate::error::LearnerError;
 use crate::memory::Candidate;
-use crate::regression::Sample;
 use common::{Action, Space};
 use rand::Rng;
 
@@ -40,24 +39,12 @@ fn regress(
     best: &Action,
 ) -> Option<Action> {
     let memory = x.memory;
-    let d = space.dims();
     let actions: Vec<Action> = cands
         .iter()
         .map(|c| memory.action_of(memory.record(c.id)))
         .collect();
-    let samples: Vec<Sample<'_>> = cands
-        .iter()
-        .zip(&actions)
-        .map(|(c, a)| Sample {
-            outcome: &c.outcome[..d],
-            output: a.params(),
-        })
-        .collect();
-    let query = memory.normalise(space, goal);
-    let predicted = x
-        .params
-        .lwlr()
-        .predict(&samples, &query[..d], best.params())?;
+    let outputs: Vec<&[f64]> = actions.iter().map(Action::params).collect();
+    let predicted = x.regress(space, goal, cands, &outputs, best.params())?;
     let params = predicted
         .into_iter()
         .map(super::perturbation::clamp_unit)

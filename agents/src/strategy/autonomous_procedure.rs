@@ -6,7 +6,7 @@
 
 use super::{Attempt, Explorer};
 use crate::error::LearnerError;
-use crate::regression::Sample;
+use crate::memory::{Memory, ProcedureRecord};
 use common::teacher::Procedure;
 use common::Space;
 use rand::Rng;
@@ -45,11 +45,7 @@ fn choose(x: &mut Explorer<'_>, space: Space, goal: &[f64]) -> Procedure {
     let Some((best, transferred)) = chosen else {
         return random_procedure(x);
     };
-    let record = if transferred {
-        memory.transferred_procedure(best.id)
-    } else {
-        memory.procedure(best.id)
-    };
+    let record = procedure_record(memory, best.id, transferred);
     let base = if x.params.regression {
         regress(x, space, goal, &record.procedure, transferred)
             .unwrap_or_else(|| record.procedure.clone())
@@ -71,7 +67,6 @@ fn regress(
     transferred: bool,
 ) -> Option<Procedure> {
     let memory = x.memory;
-    let d = space.dims();
     let spaces = &best.spaces;
     let normalised = |p: &Procedure| -> Vec<f64> {
         spaces
@@ -83,28 +78,10 @@ fn regress(
     let cands = memory.nearest_procedures_of_pair(space, goal, spaces, x.params.k, transferred);
     let subgoals: Vec<Vec<f64>> = cands
         .iter()
-        .map(|c| {
-            let r = if transferred {
-                memory.transferred_procedure(c.id)
-            } else {
-                memory.procedure(c.id)
-            };
-            normalised(&r.procedure)
-        })
+        .map(|c| normalised(&procedure_record(memory, c.id, transferred).procedure))
         .collect();
-    let samples: Vec<Sample<'_>> = cands
-        .iter()
-        .zip(&subgoals)
-        .map(|(c, g)| Sample {
-            outcome: &c.outcome[..d],
-            output: g,
-        })
-        .collect();
-    let query = memory.normalise(space, goal);
-    let predicted = x
-        .params
-        .lwlr()
-        .predict(&samples, &query[..d], &normalised(best))?;
+    let outputs: Vec<&[f64]> = subgoals.iter().map(Vec::as_slice).collect();
+    let predicted = x.regress(space, goal, &cands, &outputs, &normalised(best))?;
     let (first, second) = predicted.split_at(spaces[0].dims());
     let subgoal = |s: Space, n: &[f64]| -> Vec<f64> {
         let n: Vec<f64> = n.iter().map(|v| v.clamp(0.0, 1.0)).collect();
@@ -114,6 +91,15 @@ fn regress(
         spaces: *spaces,
         subgoals: [subgoal(spaces[0], first), subgoal(spaces[1], second)],
     })
+}
+
+/// Procedure record `id`, of the learner's own or of the transferred ones.
+fn procedure_record(memory: &Memory, id: u32, transferred: bool) -> &ProcedureRecord {
+    if transferred {
+        memory.transferred_procedure(id)
+    } else {
+        memory.procedure(id)
+    }
 }
 
 /// Two spaces of the world drawn uniformly, and a subgoal uniform within each one's bounds.

@@ -22,7 +22,8 @@ pub mod perturbation;
 use crate::algorithm::{AlgorithmConfig, Autonomous, LearnerParams, TeacherOffer};
 use crate::error::{LearnerError, StrategyError};
 use crate::inverse_model::inverse;
-use crate::memory::Memory;
+use crate::memory::{Candidate, Memory};
+use crate::regression::Sample;
 use crate::stats::LearnerStats;
 use common::teacher::{Demo, Procedure, Teacher, TeacherError, TeacherKind};
 use common::{Action, Space, World};
@@ -101,6 +102,30 @@ impl Explorer<'_> {
             }
         }
         parts[0].concat(&parts[1])
+    }
+
+    /// What the neighbours `cands` (normalised outcomes, with `outputs` what produced each) predict
+    /// at `goal` around `base` ([`crate::regression`]): the local regression both autonomous
+    /// strategies share.
+    fn regress(
+        &self,
+        space: Space,
+        goal: &[f64],
+        cands: &[Candidate],
+        outputs: &[&[f64]],
+        base: &[f64],
+    ) -> Option<Vec<f64>> {
+        let d = space.dims();
+        let samples: Vec<Sample<'_>> = cands
+            .iter()
+            .zip(outputs)
+            .map(|(c, o)| Sample {
+                outcome: &c.outcome[..d],
+                output: o,
+            })
+            .collect();
+        let query = self.memory.normalise(space, goal);
+        self.params.lwlr().predict(&samples, &query[..d], base)
     }
 
     /// A mimicry strategy's request to its teacher, counted; `Err(refused)` when it gave no
