@@ -23,6 +23,44 @@ pub struct Neighbour {
     pub point: [f64; 4],
 }
 
+/// The `k` least (squared distance, insertion index) pairs offered so far, in order: a total
+/// order (indexes are unique), so the result is a full sort's first k whatever the order of the
+/// offers, kept without collecting or sorting more than k.
+struct Nearest {
+    k: usize,
+    found: Vec<(f64, usize)>,
+    /// The k-th distance once k are found (infinity before): an offer farther is refused.
+    bound: f64,
+}
+
+impl Nearest {
+    fn new(k: usize) -> Self {
+        Nearest {
+            k,
+            found: Vec::with_capacity(k),
+            bound: f64::INFINITY,
+        }
+    }
+
+    fn offer(&mut self, d: f64, idx: usize) {
+        let less = |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+        let c = (d, idx);
+        if self.found.len() == self.k {
+            match self.found.last() {
+                Some(worst) if less(&c, worst).is_lt() => {
+                    self.found.pop();
+                }
+                _ => return,
+            }
+        }
+        let at = self.found.partition_point(|f| less(f, &c).is_lt());
+        self.found.insert(at, c);
+        if self.found.len() == self.k {
+            self.bound = self.found[self.k - 1].0;
+        }
+    }
+}
+
 enum Tree {
     D2(ImmutableKdTree<f64, 2>),
     D3(ImmutableKdTree<f64, 3>),
@@ -134,21 +172,43 @@ impl OutcomeIndex {
 
     /// The `k` nearest points to `query`, nearest first (ties in insertion order).
     pub fn nearest(&self, query: &[f64], k: usize) -> Vec<Neighbour> {
-        let Some(kk) = NonZero::new(k) else {
-            return Vec::new();
+        let mut best = Nearest::new(k);
+        self.search(query, &mut best);
+        best.found
+            .into_iter()
+            .map(|(d, idx)| Neighbour {
+                dist2: d,
+                item: self.items[idx],
+                point: self.points[idx],
+            })
+            .collect()
+    }
+
+    /// Offers every tree's `k` nearest and every buffered point to `best`. The trees and the
+    /// buffer are walked oldest first, so that a point offered later has a larger insertion
+    /// index and loses ties (see [`Nearest::offer`]).
+    fn search(&self, query: &[f64], best: &mut Nearest) {
+        let Some(kk) = NonZero::new(best.k) else {
+            return;
         };
         let mut q = [0.0; 4];
         q[..self.dims].copy_from_slice(&query[..self.dims]);
-        // (squared distance, index into points)
-        let mut cand: Vec<(f64, usize)> = Vec::with_capacity(k * (self.levels.len() + 1) + BUFFER);
         macro_rules! from_tree {
             ($t:expr, $K:literal, $start:expr) => {
-                for r in $t
-                    .query(&to_k::<$K>(&q))
-                    .nearest_n::<SquaredEuclidean<f64>>(kk)
-                    .execute()
-                {
-                    cand.push((r.distance, $start + r.item as usize));
+                if best.k == 1 {
+                    let r = $t
+                        .query(&to_k::<$K>(&q))
+                        .nearest_one::<SquaredEuclidean<f64>>()
+                        .execute();
+                    best.offer(r.distance, $start + r.item as usize);
+                } else {
+                    for r in $t
+                        .query(&to_k::<$K>(&q))
+                        .nearest_n::<SquaredEuclidean<f64>>(kk)
+                        .execute()
+                    {
+                        best.offer(r.distance, $start + r.item as usize);
+                    }
                 }
             };
         }
@@ -161,24 +221,11 @@ impl OutcomeIndex {
         }
         for (i, p) in self.points[self.covered..].iter().enumerate() {
             let d: f64 = (0..self.dims).map(|j| (p[j] - q[j]) * (p[j] - q[j])).sum();
-            cand.push((d, self.covered + i));
+            // Most buffered points are farther than the k found: rejected without a call.
+            if d <= best.bound {
+                best.offer(d, self.covered + i);
+            }
         }
-        // The k least by (distance, insertion order): a total order (indexes are unique), so
-        // selecting them first and sorting only those gives a full sort's first k exactly, without
-        // sorting the whole scanned buffer at every query.
-        let order = |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
-        if cand.len() > k {
-            cand.select_nth_unstable_by(k - 1, order);
-            cand.truncate(k);
-        }
-        cand.sort_by(order);
-        cand.into_iter()
-            .map(|(d, idx)| Neighbour {
-                dist2: d,
-                item: self.items[idx],
-                point: self.points[idx],
-            })
-            .collect()
     }
 
     /// Distance (not squared) to the nearest point, if any.
@@ -328,6 +375,13 @@ mod tests {
                     for (a, b) in gd.iter().zip(&want) {
                         assert!((a - b).abs() < 1e-12, "dims {dims}: {gd:?} vs {want:?}");
                     }
+                    // k = 1 takes kiddo's nearest-one search.
+                    let one = idx.nearest(&q, 1);
+                    assert_eq!(one.len(), 1);
+                    assert!(
+                        (one[0].dist2 - want[0]).abs() < 1e-12,
+                        "dims {dims}: nearest one"
+                    );
                     for n in &got {
                         let p = &pts[(n.item - 100) as usize];
                         let d: f64 = p.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum();
