@@ -3,9 +3,11 @@
 //! (region, strategy) is the mean of its last W values; a region holding more than N points
 //! splits in two where |L| |R| (interest_L - interest_R)^2 is largest. (region, strategy) is chosen
 //! by roulette wheel on interest, with a uniform floor so that nothing starves; the goal is uniform
-//! in the region.
+//! in the region. The wheel is a [`SumTree`] per space, changed where an interest changes, so
+//! that a choice costs O(log regions) however far the map has split.
 
 use crate::error::StateError;
+use crate::sum_tree::SumTree;
 use common::outcome::MAX_DIMS;
 use common::Space;
 use rand::Rng;
@@ -194,6 +196,14 @@ pub struct InterestMap {
     uniform: f64,
     /// Regions narrower than this (normalised) on every dimension do not split.
     min_width: f64,
+    /// Per space, the strategies serving it, in order (derived from `allowed`).
+    #[serde(skip)]
+    served: Vec<Vec<usize>>,
+    /// Per space, the wheel's weights: entry `r * served.len() + j` is the interest (floored at
+    /// 0) of region r for the j-th strategy serving the space, the linear walk's order. Derived
+    /// from the regions: rebuilt, never stored.
+    #[serde(skip)]
+    wheels: Vec<SumTree>,
 }
 
 /// A choice of the map: a space, a goal in normalised coordinates and a strategy.
@@ -223,7 +233,8 @@ impl InterestMap {
                 regions: vec![Region::new([0.0; MAX_DIMS], [1.0; MAX_DIMS], n_strategies)],
             })
             .collect();
-        InterestMap {
+        let served = served_by(&allowed, n_strategies);
+        let mut map = InterestMap {
             maps,
             allowed,
             n_strategies,
@@ -231,7 +242,44 @@ impl InterestMap {
             split,
             uniform,
             min_width: 1e-3,
+            served,
+            wheels: Vec::new(),
+        };
+        map.rebuild_wheels();
+        map
+    }
+
+    /// Every wheel from the regions' interests.
+    fn rebuild_wheels(&mut self) {
+        self.wheels = (0..self.maps.len())
+            .map(|i| {
+                let mut w = SumTree::default();
+                // Highest entry first, so that the tree grows once.
+                for r in (0..self.maps[i].regions.len()).rev() {
+                    self.set_weights(&mut w, i, r);
+                }
+                w
+            })
+            .collect();
+    }
+
+    /// Region r's entries of space i's wheel, from its interests.
+    fn set_weights(&self, wheel: &mut SumTree, i: usize, r: usize) {
+        let k = self.served[i].len();
+        let region = &self.maps[i].regions[r];
+        for (j, &s) in self.served[i].iter().enumerate() {
+            wheel.set(r * k + j, region.interest(s));
         }
+    }
+
+    /// Space i's wheel after region r changed (and region `also`, the other half of a split).
+    fn update_wheel(&mut self, i: usize, r: usize, also: Option<usize>) {
+        let mut wheel = std::mem::take(&mut self.wheels[i]);
+        self.set_weights(&mut wheel, i, r);
+        if let Some(rr) = also {
+            self.set_weights(&mut wheel, i, rr);
+        }
+        self.wheels[i] = wheel;
     }
 
     /// Number of regions per space, in the map's space order.
@@ -278,16 +326,18 @@ impl InterestMap {
     /// a space counts once however many regions it has split into, so that as one space splits
     /// into many regions the others (one region each, often the complex ones) are not starved.
     fn uniform_space_and_strategy(&self, rng: &mut impl Rng) -> Option<(usize, usize)> {
-        let served = |i: usize| (0..self.n_strategies).filter(move |&s| self.allowed[i][s]);
-        let spaces: Vec<usize> = (0..self.maps.len())
-            .filter(|&i| served(i).next().is_some())
-            .collect();
-        if spaces.is_empty() {
+        let spaces = self.served.iter().filter(|s| !s.is_empty()).count();
+        if spaces == 0 {
             return None;
         }
-        let i = spaces[rng.random_range(0..spaces.len())];
-        let n = served(i).count();
-        let s = served(i).nth(rng.random_range(0..n))?;
+        let nth = rng.random_range(0..spaces);
+        let (i, served) = self
+            .served
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| !s.is_empty())
+            .nth(nth)?;
+        let s = served[rng.random_range(0..served.len())];
         Some((i, s))
     }
 
@@ -295,38 +345,39 @@ impl InterestMap {
     /// has interest yet) a uniform draw instead: a space, then a region of it, then a strategy
     /// serving it (`uniform_space_and_strategy`).
     pub fn choose(&self, rng: &mut impl Rng) -> Option<Choice> {
-        // The (space, region, strategy, interest) entries, walked rather than collected: a map
-        // of thousands of regions would otherwise build a vector of hundreds of KiB at every
-        // iteration, which glibc maps and unmaps, page by page, once it outgrows its heap.
-        let entries = || {
-            self.maps.iter().enumerate().flat_map(move |(i, m)| {
-                m.regions.iter().enumerate().flat_map(move |(r, region)| {
-                    (0..self.n_strategies)
-                        .filter(move |&s| self.allowed[i][s])
-                        .map(move |s| (i, r, s, region.interest(s).max(0.0)))
-                })
-            })
-        };
-        // The same sum, in the same order, as summing a collected vector.
-        let (count, total) = entries().fold((0usize, 0.0f64), |(n, t), e| (n + 1, t + e.3));
+        let count: usize = (0..self.maps.len())
+            .map(|i| self.maps[i].regions.len() * self.served[i].len())
+            .sum();
         if count == 0 {
             return None;
         }
+        let total = self.wheels.iter().fold(0.0f64, |t, w| t + w.total());
         let (i, r, s) = if total <= 0.0 || rng.random::<f64>() < self.uniform {
             let (i, s) = self.uniform_space_and_strategy(rng)?;
             (i, rng.random_range(0..self.maps[i].regions.len()), s)
         } else {
             let mut t = rng.random::<f64>() * total;
-            let picked = entries().find(|e| {
-                if t < e.3 {
-                    return true;
+            let mut picked = None;
+            for (i, w) in self.wheels.iter().enumerate() {
+                if t < w.total() {
+                    picked = w.find(t).map(|e| (i, e));
+                    break;
                 }
-                t -= e.3;
-                false
-            });
-            // Past the end only by rounding: the last entry.
-            let (i, r, s, _) = picked.or_else(|| entries().last())?;
-            (i, r, s)
+                t -= w.total();
+            }
+            // Past the end only by rounding: the last space with interest, its last entry
+            // with interest (find keeps to the side that has weight).
+            let (i, e) = picked.or_else(|| {
+                let (i, w) = self
+                    .wheels
+                    .iter()
+                    .enumerate()
+                    .rev()
+                    .find(|(_, w)| w.total() > 0.0)?;
+                w.find(w.total()).map(|e| (i, e))
+            })?;
+            let k = self.served[i].len();
+            (i, e / k, self.served[i][e % k])
         };
         let m = &self.maps[i];
         Some(Choice {
@@ -360,20 +411,23 @@ impl InterestMap {
             a.check(self.n_strategies)?;
         }
         self.maps = saved.maps;
+        self.rebuild_wheels();
         Ok(())
     }
 
     /// Adds a point of `space` (normalised coordinates) with the interest it got from `strategy`.
     pub fn add(&mut self, space: Space, x: &[f64], strategy: usize, interest: f64) {
         let (window, split, min_width) = (self.window, self.split, self.min_width);
-        let Some(m) = self.maps.iter_mut().find(|m| m.space == space) else {
+        let Some(i) = self.maps.iter().position(|m| m.space == space) else {
             return;
         };
+        let m = &mut self.maps[i];
         let mut p = [0.0; MAX_DIMS];
         for d in 0..m.dims {
             p[d] = x[d].clamp(0.0, 1.0);
         }
         let r = m.leaf_of(&p);
+        let before = m.regions.len();
         let region = &mut m.regions[r];
         region.points.push(Point {
             x: p,
@@ -384,7 +438,17 @@ impl InterestMap {
         if region.points.len() > split {
             split_region(m, r, window, min_width, self.n_strategies);
         }
+        let also = (self.maps[i].regions.len() > before).then_some(before);
+        self.update_wheel(i, r, also);
     }
+}
+
+/// Per space, the strategies `allowed` to serve it, in order.
+fn served_by(allowed: &[Vec<bool>], n_strategies: usize) -> Vec<Vec<usize>> {
+    allowed
+        .iter()
+        .map(|a| (0..n_strategies).filter(|&s| a[s]).collect())
+        .collect()
 }
 
 /// Splits region `r` of `m` in two where |L| |R| (mean_L - mean_R)^2 is largest; the widest
@@ -510,6 +574,92 @@ mod tests {
             let c = map.choose(&mut rng).unwrap();
             assert!(!(c.space == Space::Omega0 && c.strategy == 1));
         }
+    }
+
+    /// The linear walk the wheels replace (this module before them, kept as the reference):
+    /// every (space, region, strategy) entry in order, summed, then walked.
+    fn linear_choose(map: &InterestMap, rng: &mut impl Rng) -> Option<Choice> {
+        let entries = || {
+            map.maps.iter().enumerate().flat_map(move |(i, m)| {
+                m.regions.iter().enumerate().flat_map(move |(r, region)| {
+                    (0..map.n_strategies)
+                        .filter(move |&s| map.allowed[i][s])
+                        .map(move |s| (i, r, s, region.interest(s).max(0.0)))
+                })
+            })
+        };
+        let (count, total) = entries().fold((0usize, 0.0f64), |(n, t), e| (n + 1, t + e.3));
+        if count == 0 {
+            return None;
+        }
+        let (i, r, s) = if total <= 0.0 || rng.random::<f64>() < map.uniform {
+            let (i, s) = map.uniform_space_and_strategy(rng)?;
+            (i, rng.random_range(0..map.maps[i].regions.len()), s)
+        } else {
+            let mut t = rng.random::<f64>() * total;
+            let picked = entries().find(|e| {
+                if t < e.3 {
+                    return true;
+                }
+                t -= e.3;
+                false
+            });
+            let (i, r, s, _) = picked.or_else(|| entries().last())?;
+            (i, r, s)
+        };
+        let m = &map.maps[i];
+        Some(Choice {
+            space: m.space,
+            goal: map.uniform_in(m, &m.regions[r], rng),
+            strategy: s,
+        })
+    }
+
+    /// A map split into hundreds of regions over three spaces, some strategies not serving some
+    /// spaces, interests changing between draws: every choice of the wheels is the linear walk's,
+    /// and so is every draw of the generator after it; a restored map chooses the same.
+    #[test]
+    fn the_wheels_choose_as_the_linear_walk() {
+        let spaces = [Space::Omega0, Space::Omega3, Space::Omega4];
+        let allowed = vec![
+            vec![true, true, false],
+            vec![true, false, true],
+            vec![false, true, true],
+        ];
+        let mut map = InterestMap::new(&spaces, allowed, 20, 10, 0.1);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for step in 0..6000 {
+            let space = spaces[rng.random_range(0..3)];
+            let x: Vec<f64> = (0..space.dims())
+                .map(|_| rng.random_range(0.0..1.0))
+                .collect();
+            let strategy = rng.random_range(0..3);
+            let interest = rng.random_range(-0.2..1.0) * x[0];
+            map.add(space, &x, strategy, interest);
+            let mut a = rng.clone();
+            let mut b = rng.clone();
+            let (got, want) = (map.choose(&mut a), linear_choose(&map, &mut b));
+            let key = |c: Option<Choice>| c.map(|c| (c.space, c.strategy, c.goal));
+            assert_eq!(key(got), key(want), "step {step}");
+            assert_eq!(a.random::<u64>(), b.random::<u64>(), "step {step}");
+            rng = a;
+        }
+        assert!(map.regions(Space::Omega0).len() > 100);
+        let mut restored = InterestMap::new(
+            &spaces,
+            map.allowed.clone(),
+            map.window,
+            map.split,
+            map.uniform,
+        );
+        let saved: InterestMap = bincode::serde::decode_from_slice(
+            &bincode::serde::encode_to_vec(&map, bincode::config::standard()).unwrap(),
+            bincode::config::standard(),
+        )
+        .unwrap()
+        .0;
+        restored.restore(saved).unwrap();
+        assert_eq!(restored, map, "the wheels rebuilt are the ones the run had");
     }
 
     /// The uniform floor draws a space first: omega0 split into hundreds of regions gets no more

@@ -10,7 +10,8 @@
 //! - [`strategy`]: one file per kind of strategy (autonomous action and procedure exploration,
 //!   mimicry of action and procedural teachers), each with the same entry point.
 //! - [`competence`]: competence, progress and interest with the strategy costs K.
-//! - [`interest_map`]: regions, splits and the roulette-wheel choice of (region, strategy).
+//! - [`interest_map`]: regions, splits and the roulette-wheel choice of (region, strategy), its
+//!   wheel a [`sum_tree`] per space.
 //! - [`learner`]: one learner's episodes (Algorithm 1: choose, build the action, execute it,
 //!   learn from it), hindsight included.
 //! - [`algorithm`]: RandomAction, IM-PB, SGIM-ACTS, SGIM-PB, Teachers, SGIM-TL, goal babbling, as
@@ -35,6 +36,7 @@ pub mod perf_index;
 pub mod regression;
 pub mod stats;
 pub mod strategy;
+pub mod sum_tree;
 pub mod testbench;
 
 pub use algorithm::{AlgorithmConfig, LearnerParams};
