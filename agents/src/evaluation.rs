@@ -7,7 +7,7 @@
 //! Also what the final inverse model does with each goal: the procedural space its procedure
 //! search chooses (the hierarchy), its route and its action's size.
 
-use crate::inverse_model::{procedure_space, Route};
+use crate::inverse_model::Route;
 use crate::learner::Learner;
 use crate::testbench::Goal;
 use common::Space;
@@ -95,9 +95,9 @@ pub struct Routes {
 pub fn routes<'a>(learner: &Learner, goals: impl IntoIterator<Item = &'a Goal>) -> Routes {
     let mut out = Routes::default();
     for g in goals {
-        let chosen = procedure_space(learner.memory(), g.space, &g.values);
+        let (plan, chosen) = learner.inverse_and_procedure_space(g.space, &g.values);
         *out.hierarchy.entry((g.space, chosen)).or_default() += 1;
-        if let Some(plan) = learner.inverse(g.space, &g.values) {
+        if let Some(plan) = plan {
             *out.routes.entry((g.space, plan.route)).or_default() += 1;
             *out.sizes.entry((g.space, plan.action.len())).or_default() += 1;
         }

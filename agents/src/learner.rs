@@ -271,6 +271,20 @@ impl Learner {
         inverse(&self.memory, space, goal, self.params.max_depth)
     }
 
+    /// M(goal) and the procedural space its procedure search chooses, searched once.
+    pub fn inverse_and_procedure_space(
+        &self,
+        space: Space,
+        goal: &[f64],
+    ) -> (Option<Plan>, Option<(Space, Space)>) {
+        crate::inverse_model::inverse_and_procedure_space(
+            &self.memory,
+            space,
+            goal,
+            self.params.max_depth,
+        )
+    }
+
     /// One episode. `None` for a learner that does not learn.
     pub fn step(&mut self) -> Result<Option<EpisodeReport>, LearnerError> {
         if !self.explores() {
