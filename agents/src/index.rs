@@ -23,13 +23,25 @@ pub struct Neighbour {
     pub point: [f64; 4],
 }
 
-/// The `k` least (squared distance, insertion index) pairs offered so far, in order: a total
-/// order (indexes are unique), so the result is a full sort's first k whatever the order of the
-/// offers, kept without collecting or sorting more than k.
+/// What a search offers its candidates to: (squared distance, insertion index) pairs, kept in
+/// the total order of both (indexes are unique), so that the answer is a full sort's first k
+/// whatever the order of the offers.
+trait Collect {
+    /// How many are kept.
+    fn k(&self) -> usize;
+    /// The k-th distance once k are kept (infinity before): an offer farther is refused.
+    fn bound(&self) -> f64;
+    fn offer(&mut self, d: f64, idx: usize);
+}
+
+fn less(a: &(f64, usize), b: &(f64, usize)) -> bool {
+    a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).is_lt()
+}
+
+/// The `k` least pairs offered so far, in order, without collecting or sorting more than k.
 struct Nearest {
     k: usize,
     found: Vec<(f64, usize)>,
-    /// The k-th distance once k are found (infinity before): an offer farther is refused.
     bound: f64,
 }
 
@@ -41,22 +53,72 @@ impl Nearest {
             bound: f64::INFINITY,
         }
     }
+}
+
+impl Collect for Nearest {
+    fn k(&self) -> usize {
+        self.k
+    }
+
+    fn bound(&self) -> f64 {
+        self.bound
+    }
 
     fn offer(&mut self, d: f64, idx: usize) {
-        let less = |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
         let c = (d, idx);
         if self.found.len() == self.k {
             match self.found.last() {
-                Some(worst) if less(&c, worst).is_lt() => {
+                Some(worst) if less(&c, worst) => {
                     self.found.pop();
                 }
                 _ => return,
             }
         }
-        let at = self.found.partition_point(|f| less(f, &c).is_lt());
+        let at = self.found.partition_point(|f| less(f, &c));
         self.found.insert(at, c);
         if self.found.len() == self.k {
             self.bound = self.found[self.k - 1].0;
+        }
+    }
+}
+
+/// The least pair offered so far: the nearest point, without an allocation.
+#[derive(Default)]
+struct One(Option<(f64, usize)>);
+
+impl Collect for One {
+    fn k(&self) -> usize {
+        1
+    }
+
+    fn bound(&self) -> f64 {
+        self.0.map_or(f64::INFINITY, |b| b.0)
+    }
+
+    fn offer(&mut self, d: f64, idx: usize) {
+        if self.0.is_none_or(|b| less(&(d, idx), &b)) {
+            self.0 = Some((d, idx));
+        }
+    }
+}
+
+/// Offers the buffered points (the first of them at insertion index `first`) to `best`, the
+/// distance summed over the K coordinates in order: a loop of known length, which the compiler
+/// unrolls (the dimension known only at run time cost a tenth of a run's instructions).
+fn scan<const K: usize>(
+    buffered: &[[f64; 4]],
+    q: &[f64; 4],
+    first: usize,
+    best: &mut impl Collect,
+) {
+    for (i, p) in buffered.iter().enumerate() {
+        let mut d = 0.0;
+        for j in 0..K {
+            d += (p[j] - q[j]) * (p[j] - q[j]);
+        }
+        // Most buffered points are farther than the k found: refused without a call.
+        if d <= best.bound() {
+            best.offer(d, first + i);
         }
     }
 }
@@ -187,15 +249,15 @@ impl OutcomeIndex {
     /// Offers every tree's `k` nearest and every buffered point to `best`. The trees and the
     /// buffer are walked oldest first, so that a point offered later has a larger insertion
     /// index and loses ties (see [`Nearest::offer`]).
-    fn search(&self, query: &[f64], best: &mut Nearest) {
-        let Some(kk) = NonZero::new(best.k) else {
+    fn search(&self, query: &[f64], best: &mut impl Collect) {
+        let Some(kk) = NonZero::new(best.k()) else {
             return;
         };
         let mut q = [0.0; 4];
         q[..self.dims].copy_from_slice(&query[..self.dims]);
         macro_rules! from_tree {
             ($t:expr, $K:literal, $start:expr) => {
-                if best.k == 1 {
+                if best.k() == 1 {
                     let r = $t
                         .query(&to_k::<$K>(&q))
                         .nearest_one::<SquaredEuclidean<f64>>()
@@ -219,18 +281,29 @@ impl OutcomeIndex {
                 Tree::D4(t) => from_tree!(t, 4, l.start),
             }
         }
-        for (i, p) in self.points[self.covered..].iter().enumerate() {
-            let d: f64 = (0..self.dims).map(|j| (p[j] - q[j]) * (p[j] - q[j])).sum();
-            // Most buffered points are farther than the k found: rejected without a call.
-            if d <= best.bound {
-                best.offer(d, self.covered + i);
-            }
+        let buffered = &self.points[self.covered..];
+        match self.dims {
+            2 => scan::<2>(buffered, &q, self.covered, best),
+            3 => scan::<3>(buffered, &q, self.covered, best),
+            _ => scan::<4>(buffered, &q, self.covered, best),
         }
+    }
+
+    /// The nearest point to `query` (the first inserted among equally near ones), if any:
+    /// `nearest(query, 1)` without its allocations.
+    pub fn nearest_one(&self, query: &[f64]) -> Option<Neighbour> {
+        let mut best = One::default();
+        self.search(query, &mut best);
+        best.0.map(|(d, idx)| Neighbour {
+            dist2: d,
+            item: self.items[idx],
+            point: self.points[idx],
+        })
     }
 
     /// Distance (not squared) to the nearest point, if any.
     pub fn nearest_distance(&self, query: &[f64]) -> Option<f64> {
-        self.nearest(query, 1).first().map(|n| n.dist2.sqrt())
+        self.nearest_one(query).map(|n| n.dist2.sqrt())
     }
 }
 

@@ -104,11 +104,11 @@ impl PerfIndex {
                     break;
                 }
             }
-            if let Some(n) = idx.nearest(query, 1).first() {
+            if let Some(n) = idx.nearest_one(query) {
                 let perf = n.dist2.sqrt() * weight;
                 if best.is_none_or(|b| perf < b.perf) {
                     best = Some(Best {
-                        neighbour: *n,
+                        neighbour: n,
                         len,
                         perf,
                     });
