@@ -5,7 +5,12 @@
 //! without rebuilding everything, the index is a logarithmic set of immutable trees (Bentley and
 //! Saxe): the newest points sit in a small scanned buffer; a full buffer becomes a tree, merged
 //! with the trees not larger than it, like a binary counter. Each point is rebuilt O(log n) times
-//! and a query visits O(log n) trees.
+//! and a query visits O(log n) trees, keeping only the k best it is offered.
+//!
+//! Ties are broken by insertion order, with one exception: copies of one point inside one tree,
+//! among which kiddo's layout decides. That is deterministic, but depends on when the buffer was
+//! last turned into a tree, so the buffer's size is part of the results; grouping each tree's
+//! copies would remove it, at the price of a new random stream.
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use serde::ser::SerializeSeq;
@@ -232,7 +237,8 @@ impl OutcomeIndex {
         }
     }
 
-    /// The `k` nearest points to `query`, nearest first (ties in insertion order).
+    /// The `k` nearest points to `query`, nearest first; ties in insertion order, except among
+    /// copies of one point inside one tree, where kiddo's layout decides (the module's doc).
     pub fn nearest(&self, query: &[f64], k: usize) -> Vec<Neighbour> {
         let mut best = Nearest::new(k);
         self.search(query, &mut best);
@@ -246,9 +252,8 @@ impl OutcomeIndex {
             .collect()
     }
 
-    /// Offers every tree's `k` nearest and every buffered point to `best`. The trees and the
-    /// buffer are walked oldest first, so that a point offered later has a larger insertion
-    /// index and loses ties (see [`Nearest::offer`]).
+    /// Offers every tree's `k` nearest and every buffered point to `best`, which keeps them in
+    /// (distance, insertion index) order whatever the order of the offers.
     fn search(&self, query: &[f64], best: &mut impl Collect) {
         let Some(kk) = NonZero::new(best.k()) else {
             return;

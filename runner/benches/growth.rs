@@ -1,7 +1,7 @@
 //! How a learner's cost grows with what it has learned (issue 19, item 4): the wall time of one
-//! iteration, averaged over the 1,000 iterations before 1,000, 10,000, 100,000 and 250,000, and
-//! the resident memory per stored record, for SGIM-PB on the simulation setup and goal babbling
-//! on the planar arm. No evaluation, no record: the learner's own steps only.
+//! iteration, averaged over the 1,000 iterations before 1,000, 10,000, 25,000, 100,000 and
+//! 250,000, and the resident memory per stored record, for SGIM-PB on the simulation setup and
+//! goal babbling on the planar arm. No evaluation, no record: the learner's own steps only.
 //!
 //!     cargo bench -p runner --bench growth [-- --max N] [--only sgim-pb|goal-babbling]
 //!
@@ -12,7 +12,7 @@ use common::Setup;
 use std::path::Path;
 use std::time::Instant;
 
-const CHECKPOINTS: [usize; 4] = [1_000, 10_000, 100_000, 250_000];
+const CHECKPOINTS: [usize; 5] = [1_000, 10_000, 25_000, 100_000, 250_000];
 const WINDOW: usize = 1_000;
 
 fn rss_bytes() -> Option<f64> {
