@@ -2,6 +2,12 @@
 //! available cores, each run single-threaded and seeded (run r of every algorithm has seed
 //! `seed + r`), optionally with a transfer source run whose procedures feed SGIM-TL. Each run is
 //! recorded in its folder (runs/ALG-R/run.mcap) unless the file's `[record]` says otherwise.
+//!
+//! An experiment can be split across machines ([`Shard`]): shard I of N runs the (algorithm, run)
+//! pairs numbered k = algorithm index x runs + run with k mod N = I, each with the seed it has in
+//! the whole experiment, so a pair's files are the same whichever shard runs it. Each shard's
+//! summary.json names the experiment ([`identity`]), the shard and its pairs, which
+//! `sgim report` checks when it reads the shards' folders together.
 
 use crate::algorithm_file;
 use crate::context::{RunContext, RunSpec};
@@ -94,12 +100,77 @@ pub enum ExperimentError {
         #[source]
         source: RecordError,
     },
+    #[error("--shard {shard}: the experiment has {pairs} (algorithm, run) pairs, so this shard would run none; give N at most {pairs}")]
+    EmptyShard { shard: Shard, pairs: usize },
     #[error("{dir}: cannot write the results: {source}")]
     Write {
         dir: PathBuf,
         #[source]
         source: std::io::Error,
     },
+}
+
+/// One share of an experiment's (algorithm, run) pairs: `index` of `count`, `index` in
+/// `0..count` (as a Slurm array's `--array=0-(N-1)` and a Kubernetes indexed Job's
+/// `JOB_COMPLETION_INDEX` number them). Pair k goes to shard k mod `count`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+/// A `--shard` value that is not `I/N` with `I` in `0..N`.
+#[derive(Debug, Error, PartialEq)]
+pub enum ShardError {
+    #[error("`{0}` is not I/N (e.g. 0/4: the first of 4 shards)")]
+    Format(String),
+    #[error("`{0}`: N must be at least 1")]
+    NoShards(String),
+    #[error("`{value}`: I must be in 0..{count} (shards are numbered from 0)")]
+    Index { value: String, count: usize },
+}
+
+impl std::str::FromStr for Shard {
+    type Err = ShardError;
+    fn from_str(s: &str) -> Result<Shard, ShardError> {
+        let format = || ShardError::Format(s.to_string());
+        let (i, n) = s.split_once('/').ok_or_else(format)?;
+        let index: usize = i.trim().parse().map_err(|_| format())?;
+        let count: usize = n.trim().parse().map_err(|_| format())?;
+        if count == 0 {
+            return Err(ShardError::NoShards(s.to_string()));
+        }
+        if index >= count {
+            return Err(ShardError::Index {
+                value: s.to_string(),
+                count,
+            });
+        }
+        Ok(Shard { index, count })
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+impl Shard {
+    /// Whether pair number `k` (algorithm index x runs + run) is this shard's.
+    pub fn holds(&self, k: usize) -> bool {
+        k % self.count == self.index
+    }
+}
+
+/// FNV-1a, 64 bits: a hash that stays the same across builds and machines (std's does not
+/// promise to).
+fn fnv1a(bytes: &[u8]) -> u64 {
+    const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+    const PRIME: u64 = 0x0100_0000_01b3;
+    bytes
+        .iter()
+        .fold(OFFSET, |h, b| (h ^ u64::from(*b)).wrapping_mul(PRIME))
 }
 
 /// Reports the progress of an experiment's runs (progress bars, logs...).
@@ -323,6 +394,28 @@ impl Experiment {
         })
     }
 
+    /// What the experiment computes, as a hash: its file's settings (not `threads` nor
+    /// `[record]`, which change no result), its setup's and its algorithms', and this
+    /// program's version. Shards of one experiment have the same; `sgim report` refuses to
+    /// read shards together whose identities differ.
+    pub fn identity(&self) -> String {
+        let mut config = self.config.clone();
+        config.threads = 0;
+        config.record = RecordConfig::default();
+        let what = json!({
+            "experiment": config,
+            "setup": self.setup.config,
+            "algorithms": self.algorithms,
+            "version": env!("CARGO_PKG_VERSION"),
+        });
+        format!("{:016x}", fnv1a(what.to_string().as_bytes()))
+    }
+
+    /// The number of (algorithm, run) pairs.
+    pub fn pairs(&self) -> usize {
+        self.algorithms.len() * self.config.runs
+    }
+
     /// Runs everything and writes `out`: the concatenated CSV files, each run's folder under
     /// runs/, and summary.json with the table of final errors.
     pub fn run(
@@ -330,6 +423,25 @@ impl Experiment {
         out: &Path,
         progress: &dyn JobProgress,
     ) -> Result<(Vec<RunOutput>, FinalTable), ExperimentError> {
+        self.run_shard(out, progress, None)
+    }
+
+    /// [`Experiment::run`] of `shard`'s pairs only (all of them when `None`): `out` gets their
+    /// folders, their concatenated CSV files and a summary.json that names the shard.
+    pub fn run_shard(
+        &self,
+        out: &Path,
+        progress: &dyn JobProgress,
+        shard: Option<Shard>,
+    ) -> Result<(Vec<RunOutput>, FinalTable), ExperimentError> {
+        if let Some(shard) = shard {
+            if shard.count > self.pairs() {
+                return Err(ExperimentError::EmptyShard {
+                    shard,
+                    pairs: self.pairs(),
+                });
+            }
+        }
         let write_err = |source| ExperimentError::Write {
             dir: out.to_path_buf(),
             source,
@@ -345,8 +457,12 @@ impl Experiment {
         };
         let c = &self.config;
         let mut jobs: Vec<RunSpec> = Vec::new();
-        for a in &self.algorithms {
+        for (i, a) in self.algorithms.iter().enumerate() {
             for r in 0..c.runs {
+                // The seed is the pair's, whichever shard runs it.
+                if shard.is_some_and(|s| !s.holds(i * c.runs + r)) {
+                    continue;
+                }
                 jobs.push(RunSpec {
                     algorithm: a.clone(),
                     run: r,
@@ -358,8 +474,11 @@ impl Experiment {
                 });
             }
         }
+        let needs_transfer = jobs.iter().any(|j| j.algorithm.transfer);
         let transfer: Option<Vec<ProcedureRecord>> = match &self.source {
             None => None,
+            // A shard without SGIM-TL's pairs makes no source run.
+            Some(_) if !needs_transfer => None,
             Some(Source::File(f)) => Some(crate::transfer::read(
                 f,
                 &self.setup.name,
@@ -458,14 +577,23 @@ impl Experiment {
         }
         outputs::write_outputs(out, &outputs).map_err(write_err)?;
         let table = final_table(&outputs);
-        let summary = json!({
+        let mut summary = json!({
             "experiment": self.file,
+            "identity": self.identity(),
             "setup": self.setup.name,
+            "algorithms": self.algorithms.iter().map(|a| &a.name).collect::<Vec<_>>(),
             "runs": c.runs,
             "iterations": c.iterations,
             "final_error": table_json(&table),
             "wall_seconds": outputs.iter().map(|o| (format!("{}-{}", o.algorithm, o.run), json!(o.wall_seconds))).collect::<serde_json::Map<_, _>>(),
         });
+        if let Some(s) = shard {
+            summary["shard"] = json!({
+                "index": s.index,
+                "count": s.count,
+                "pairs": outputs.iter().map(|o| format!("{}-{}", o.algorithm, o.run)).collect::<Vec<_>>(),
+            });
+        }
         std::fs::write(
             out.join("summary.json"),
             serde_json::to_string_pretty(&summary).unwrap_or_default(),

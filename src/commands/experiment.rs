@@ -1,6 +1,6 @@
 use anyhow::{Context, Result};
 use indicatif::{MultiProgress, ProgressBar};
-use runner::experiment::{Experiment, JobProgress};
+use runner::experiment::{Experiment, JobProgress, Shard};
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::Mutex;
@@ -18,6 +18,12 @@ pub struct Args {
     /// Makes no report (OUT/report/) at the end.
     #[arg(long)]
     no_report: bool,
+    /// Runs only shard I of N (I in 0..N) of the (algorithm, run) pairs: pair k (algorithm
+    /// index x runs + run) goes to shard k mod N, with the seed it has in the whole experiment.
+    /// For a cluster's job array; `sgim report` then reads the N shards' folders together.
+    /// A shard makes no report of its own.
+    #[arg(long, value_name = "I/N")]
+    shard: Option<Shard>,
 }
 
 struct Bars {
@@ -64,17 +70,28 @@ pub fn run(a: Args) -> Result<()> {
         multi: MultiProgress::new(),
         bars: Mutex::new(HashMap::new()),
     };
-    let (_, table) = exp
-        .run(&a.out, &bars)
-        .with_context(|| format!("experiment {}", a.file.display()))?;
+    let (outputs, table) =
+        exp.run_shard(&a.out, &bars, a.shard)
+            .with_context(|| match a.shard {
+                Some(s) => format!("experiment {}, shard {s}", a.file.display()),
+                None => format!("experiment {}", a.file.display()),
+            })?;
     let spaces: Vec<String> = table
         .first()
         .map(|r| r.1.iter().map(|c| c.0.clone()).collect())
         .unwrap_or_default();
-    println!(
-        "final error (coverage, mean ± std over {} runs, {} iterations):",
-        exp.config.runs, exp.config.iterations
-    );
+    match a.shard {
+        Some(s) => println!(
+            "shard {s}: {} of the {} (algorithm, run) pairs; final error (coverage, mean ± std over this shard's runs, {} iterations):",
+            outputs.len(),
+            exp.pairs(),
+            exp.config.iterations
+        ),
+        None => println!(
+            "final error (coverage, mean ± std over {} runs, {} iterations):",
+            exp.config.runs, exp.config.iterations
+        ),
+    }
     print!("{:<14}", "algorithm");
     for s in &spaces {
         print!("{s:>16}");
@@ -87,7 +104,12 @@ pub fn run(a: Args) -> Result<()> {
         }
         println!();
     }
-    if !a.no_report {
+    if a.shard.is_some() {
+        println!(
+            "the whole experiment's report: sgim report over the {} shards' folders (or their parent folder)",
+            a.shard.map_or(1, |s| s.count)
+        );
+    } else if !a.no_report {
         let r = super::report::report(&a.out, &a.out.join("report"))?;
         println!("report: {}", r.out.join("index.html").display());
     }
