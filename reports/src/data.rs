@@ -2,7 +2,8 @@
 //! checked, and every error names the file and the line.
 
 use crate::ReportError;
-use std::path::Path;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
 
 /// One row of evaluation.csv or execution.csv.
 #[derive(Debug, Clone, PartialEq)]
@@ -207,10 +208,205 @@ fn errors(dir: &Path, name: &str) -> Result<Option<Vec<ErrorRow>>, ReportError> 
         .map(Some)
 }
 
+/// What a shard's summary.json says of it (`sgim experiment --shard`).
+#[derive(Debug, Clone)]
+struct ShardInfo {
+    dir: PathBuf,
+    identity: String,
+    experiment: String,
+    index: usize,
+    count: usize,
+    algorithms: Vec<String>,
+    pairs: Vec<String>,
+}
+
+impl ShardInfo {
+    /// The shard's summary, `None` when `dir` is not a shard's folder.
+    fn read(dir: &Path) -> Result<Option<ShardInfo>, ReportError> {
+        let file = dir.join("summary.json");
+        if !file.is_file() {
+            return Ok(None);
+        }
+        let text = std::fs::read_to_string(&file).map_err(|source| ReportError::Read {
+            file: file.clone(),
+            source,
+        })?;
+        let bad = |message: String| ReportError::Csv {
+            file: file.clone(),
+            line: 1,
+            message,
+        };
+        let v: Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        let Some(shard) = v.get("shard") else {
+            return Ok(None);
+        };
+        let number = |v: &Value, what: &str| {
+            v.as_u64()
+                .and_then(|n| usize::try_from(n).ok())
+                .ok_or_else(|| bad(format!("`{what}` is not a count")))
+        };
+        let names = |v: &Value, what: &str| -> Result<Vec<String>, ReportError> {
+            v.as_array()
+                .and_then(|a| a.iter().map(|x| x.as_str().map(String::from)).collect())
+                .ok_or_else(|| bad(format!("`{what}` is not a list of names")))
+        };
+        Ok(Some(ShardInfo {
+            dir: dir.to_path_buf(),
+            identity: v["identity"]
+                .as_str()
+                .ok_or_else(|| bad("no `identity`".into()))?
+                .to_string(),
+            experiment: v["experiment"].as_str().unwrap_or_default().to_string(),
+            index: number(&shard["index"], "shard.index")?,
+            count: number(&shard["count"], "shard.count")?,
+            algorithms: names(&v["algorithms"], "algorithms")?,
+            pairs: names(&shard["pairs"], "shard.pairs")?,
+        }))
+    }
+}
+
+/// The folders under `dir` that are shards, by name.
+fn shard_folders(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
+    let entries = std::fs::read_dir(dir).map_err(|source| ReportError::Read {
+        file: dir.to_path_buf(),
+        source,
+    })?;
+    let mut out = Vec::new();
+    for e in entries {
+        let e = e.map_err(|source| ReportError::Read {
+            file: dir.to_path_buf(),
+            source,
+        })?;
+        let p = e.path();
+        if p.is_dir() && ShardInfo::read(&p)?.is_some() {
+            out.push(p);
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
 impl Data {
-    /// Reads a run's or an experiment's folder. evaluation.csv must be there; the other files
-    /// are optional (their figures are then left out).
+    /// Reads a run's or an experiment's folder: one with evaluation.csv, or the parent folder of
+    /// an experiment's shards (`sgim experiment --shard I/N` into its subfolders), read together
+    /// as [`Data::read_shards`] does.
     pub fn read(dir: &Path) -> Result<Data, ReportError> {
+        if !dir.join("evaluation.csv").exists() {
+            let shards = shard_folders(dir)?;
+            if !shards.is_empty() {
+                return Data::read_shards(&shards);
+            }
+        }
+        Data::read_one(dir)
+    }
+
+    /// Reads the folders of every shard of one experiment together: the same data as the
+    /// unsharded experiment's folder, rows in its order (algorithm as the experiment file lists
+    /// them, then run). Refused: a folder that is not a shard, shards of different experiments
+    /// (their identities differ) or of different counts, a shard or a pair given twice, and a
+    /// shard missing.
+    pub fn read_shards(dirs: &[PathBuf]) -> Result<Data, ReportError> {
+        let mut infos: Vec<ShardInfo> = Vec::new();
+        for d in dirs {
+            let info =
+                ShardInfo::read(d)?.ok_or_else(|| ReportError::NotAShard { dir: d.clone() })?;
+            for o in &infos {
+                let mismatch = |message: String| ReportError::Shards {
+                    dir: info.dir.clone(),
+                    other: o.dir.clone(),
+                    message,
+                };
+                if o.identity != info.identity {
+                    return Err(mismatch(format!(
+                        "shards of different experiments ({} with identity {} against {} with identity {}: another file, setup, algorithm or version)",
+                        info.experiment, info.identity, o.experiment, o.identity
+                    )));
+                }
+                if o.count != info.count {
+                    return Err(mismatch(format!(
+                        "shards of {} and of {}: the same experiment split two ways",
+                        info.count, o.count
+                    )));
+                }
+                if let Some(p) = info.pairs.iter().find(|p| o.pairs.contains(p)) {
+                    return Err(mismatch(format!(
+                        "both hold {p} (shard {} of {} given twice?)",
+                        info.index, info.count
+                    )));
+                }
+                if o.index == info.index {
+                    return Err(mismatch(format!(
+                        "both are shard {} of {}",
+                        info.index, info.count
+                    )));
+                }
+            }
+            infos.push(info);
+        }
+        let Some(first) = infos.first() else {
+            return Err(ReportError::MissingShards {
+                count: 0,
+                missing: "every shard".into(),
+                given: "none".into(),
+            });
+        };
+        let count = first.count;
+        let missing: Vec<String> = (0..count)
+            .filter(|i| !infos.iter().any(|s| s.index == *i))
+            .map(|i| format!("{i}/{count}"))
+            .collect();
+        if !missing.is_empty() {
+            return Err(ReportError::MissingShards {
+                count,
+                missing: missing.join(", "),
+                given: infos
+                    .iter()
+                    .map(|s| format!("{} ({}/{count})", s.dir.display(), s.index))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            });
+        }
+        let order = first.algorithms.clone();
+        let mut all = Data::default();
+        for s in &infos {
+            let d = Data::read_one(&s.dir)?;
+            all.evaluation.extend(d.evaluation);
+            all.execution.extend(d.execution);
+            all.choices.extend(d.choices);
+            all.hierarchy.extend(d.hierarchy);
+            all.routes.extend(d.routes);
+            all.sizes.extend(d.sizes);
+        }
+        // The unsharded order: by (algorithm, run), each pair's rows as its shard wrote them.
+        let rank = |a: &str, run: usize| (order.iter().position(|o| o == a), run);
+        all.evaluation.sort_by_key(|r| rank(&r.algorithm, r.run));
+        all.execution.sort_by_key(|r| rank(&r.algorithm, r.run));
+        all.choices.sort_by_key(|r| rank(&r.algorithm, r.run));
+        all.hierarchy.sort_by_key(|r| rank(&r.algorithm, r.run));
+        all.routes.sort_by_key(|r| rank(&r.algorithm, r.run));
+        all.sizes.sort_by_key(|r| rank(&r.algorithm, r.run));
+        all.index();
+        Ok(all)
+    }
+
+    /// Fills `algorithms` and `spaces` from the evaluation rows.
+    fn index(&mut self) {
+        self.algorithms.clear();
+        self.spaces.clear();
+        for r in &self.evaluation {
+            if !self.algorithms.contains(&r.algorithm) {
+                self.algorithms.push(r.algorithm.clone());
+            }
+            if r.space != "all" && !self.spaces.contains(&r.space) {
+                self.spaces.push(r.space.clone());
+            }
+        }
+        self.spaces.sort();
+    }
+
+    /// Reads one run's or experiment's folder. evaluation.csv must be there; the other files
+    /// are optional (their figures are then left out).
+    fn read_one(dir: &Path) -> Result<Data, ReportError> {
         let evaluation = errors(dir, "evaluation.csv")?.ok_or_else(|| ReportError::NotAResult {
             dir: dir.to_path_buf(),
         })?;
@@ -253,17 +449,6 @@ impl Data {
                 })
             })
             .collect::<Result<Vec<_>, ReportError>>()?;
-        let mut algorithms: Vec<String> = Vec::new();
-        let mut spaces: Vec<String> = Vec::new();
-        for r in &evaluation {
-            if !algorithms.contains(&r.algorithm) {
-                algorithms.push(r.algorithm.clone());
-            }
-            if r.space != "all" && !spaces.contains(&r.space) {
-                spaces.push(r.space.clone());
-            }
-        }
-        spaces.sort();
         if evaluation.is_empty() {
             return Err(ReportError::Csv {
                 file: dir.join("evaluation.csv"),
@@ -271,16 +456,18 @@ impl Data {
                 message: "no evaluation rows".into(),
             });
         }
-        Ok(Data {
+        let mut data = Data {
             evaluation,
             execution,
             choices,
             hierarchy,
             routes,
             sizes,
-            algorithms,
-            spaces,
-        })
+            algorithms: Vec::new(),
+            spaces: Vec::new(),
+        };
+        data.index();
+        Ok(data)
     }
 }
 

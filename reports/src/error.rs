@@ -19,6 +19,20 @@ pub enum ReportError {
     },
     #[error("{dir}: holds no evaluation.csv: not the folder of a run or an experiment")]
     NotAResult { dir: PathBuf },
+    #[error("{dir}: not a shard of an experiment (no `shard` in its summary.json: made without `sgim experiment --shard`); several folders are read together only as the shards of one experiment")]
+    NotAShard { dir: PathBuf },
+    #[error("{dir} and {other}: {message}")]
+    Shards {
+        dir: PathBuf,
+        other: PathBuf,
+        message: String,
+    },
+    #[error("shards of {count}: {missing} missing (given: {given}); report every shard's folder")]
+    MissingShards {
+        count: usize,
+        missing: String,
+        given: String,
+    },
     #[error("{file}: cannot draw: {message}")]
     Draw { file: PathBuf, message: String },
     #[error("{file}: cannot write: {source}")]

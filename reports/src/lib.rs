@@ -219,7 +219,16 @@ fn escape(s: &str) -> String {
 /// Makes the report of the run or experiment folder `dir` into `out`: every figure the data
 /// supports (PNG and SVG), final_errors.csv, mann_whitney.csv and index.html.
 pub fn write(dir: &Path, out: &Path) -> Result<Report, ReportError> {
-    let data = Data::read(dir)?;
+    write_data(dir, Data::read(dir)?, out)
+}
+
+/// [`write`] of the folders of every shard of one experiment, read together
+/// ([`Data::read_shards`]); `label` names them in index.html.
+pub fn write_shards(dirs: &[PathBuf], label: &Path, out: &Path) -> Result<Report, ReportError> {
+    write_data(label, Data::read_shards(dirs)?, out)
+}
+
+fn write_data(dir: &Path, data: Data, out: &Path) -> Result<Report, ReportError> {
     register_font()?;
     std::fs::create_dir_all(out).map_err(|source| ReportError::Write {
         file: out.to_path_buf(),
