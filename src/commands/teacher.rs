@@ -17,6 +17,10 @@ pub struct Args {
     /// stopped.
     #[arg(long)]
     summary: Option<PathBuf>,
+    /// Writes this file (the ready line's JSON) once the teachers serve, and removes it when
+    /// stopped: what a container's healthcheck tests (docker-compose.yml).
+    #[arg(long)]
+    ready_file: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -41,8 +45,18 @@ pub fn run(a: Args) -> Result<()> {
     }
     let session = a.net.open("configs/zenoh/client.json5")?;
     let server = fleet::teacher_server::TeacherServer::start(&session, &setup.name, &all)?;
-    net::ready("teacher", serde_json::json!({ "teachers": server.names() }))?;
+    let detail = serde_json::json!({ "teachers": server.names() });
+    if let Some(path) = &a.ready_file {
+        let text = serde_json::json!({ "ready": "teacher", "detail": detail }).to_string();
+        std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
+    }
+    net::ready("teacher", detail)?;
     net::wait_for(&stop);
+    if let Some(path) = &a.ready_file {
+        if let Err(e) = std::fs::remove_file(path) {
+            tracing::warn!("removing {}: {e}", path.display());
+        }
+    }
     let c = server.all_counts();
     tracing::info!(
         "teachers stopped: {} demonstrations served, {} requests refused",
