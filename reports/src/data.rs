@@ -291,7 +291,7 @@ impl Data {
     /// an experiment's shards (`sgim experiment --shard I/N` into its subfolders), read together
     /// as [`Data::read_shards`] does.
     pub fn read(dir: &Path) -> Result<Data, ReportError> {
-        if !dir.join("evaluation.csv").exists() {
+        if dir.is_dir() && !dir.join("evaluation.csv").exists() {
             let shards = shard_folders(dir)?;
             if !shards.is_empty() {
                 return Data::read_shards(&shards);
