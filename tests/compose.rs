@@ -407,7 +407,7 @@ fn image() -> Image {
 
 impl Image {
     /// Where `path` (absolute, in the image) comes from: the repository file it is a copy of.
-    fn from_context(&self, path: &str) -> Option<PathBuf> {
+    fn repository_file(&self, path: &str) -> Option<PathBuf> {
         self.copies.iter().find_map(|(dest, src)| {
             let src = src.strip_prefix("context:")?;
             let rest = under(path, dest)?;
@@ -531,7 +531,7 @@ fn the_compose_files_paths_and_endpoints_are_the_images_and_the_repositorys() {
             if under(&abs, VOLUME).is_some() || under(&abs, CONTAINER_TMP).is_some() {
                 continue; // the volume, and the base image's /tmp
             }
-            let file = img.from_context(&abs).unwrap_or_else(|| {
+            let file = img.repository_file(&abs).unwrap_or_else(|| {
                 panic!("{name}: {p} is {abs} in the image, where the Dockerfile copies nothing")
             });
             assert!(
@@ -589,14 +589,11 @@ fn the_services_wait_for_what_they_use_and_run_as_the_hosts_user() {
     assert_eq!(firsts.len(), 1, "one first service: {firsts:?}");
     let first = firsts[0];
     assert!(!services[first].is_sgim(), "{first}: the new run's script");
-    for (name, s) in &services {
-        if name != first {
-            assert!(
-                waits_for(&services, name).contains(first),
-                "{name} starts after {first}"
-            );
-        }
-        let _ = s;
+    for name in services.keys().filter(|n| *n != first) {
+        assert!(
+            waits_for(&services, name).contains(first),
+            "{name} starts after {first}"
+        );
     }
     // Every teacher service is healthy once it serves: its healthcheck tests its ready file.
     let teachers: BTreeMap<&str, &String> = services
