@@ -80,7 +80,7 @@ fn an_experiment_ends_with_its_report_and_its_records() {
         );
     }
     let tests = std::fs::read_to_string(report.join("mann_whitney.csv")).unwrap();
-    assert!(tests.starts_with("a,b,space,u,p,exact,a_lower\n"));
+    assert!(tests.starts_with("a,b,space,u,p,exact,a_lower,p_holm\n"));
     assert!(tests.contains("SGIM-PB,IM-PB,all,"), "{tests}");
     let finals = std::fs::read_to_string(report.join("final_errors.csv")).unwrap();
     assert!(finals.contains("coverage,SGIM-PB,all,"), "{finals}");

@@ -7,7 +7,8 @@
 //! nothing else: a report can be made again, from results of any age, without rerunning.
 //!
 //! - [`data`]: the CSV files, read back with their headers checked;
-//! - [`stats`]: mean and standard deviation over runs, the Mann-Whitney U test;
+//! - [`stats`]: mean, standard deviation and quartiles over runs, the Mann-Whitney U test
+//!   (exact with ties for small samples) and Holm's correction;
 //! - [`error`]: [`ReportError`], what can go wrong;
 //! - [`figures`]: evaluation over iterations (all goals and per space, coverage and execution),
 //!   strategy and task choices over time, histograms of (space, strategy) choices, the discovered
@@ -94,8 +95,20 @@ pub struct Comparison {
     pub b: String,
     pub space: String,
     pub test: stats::MannWhitney,
+    /// `test.p` after Holm's correction across every comparison of the report.
+    pub p_holm: f64,
+    /// Runs of `a` and of `b`.
+    pub runs: (usize, usize),
     /// Whether `a`'s median final error is below `b`'s.
     pub a_lower: bool,
+}
+
+/// The smallest two-sided p an exact test of samples of n1 and n2 values can give: 2 / C(n1 +
+/// n2, n1), when the samples are apart with no ties (ties only raise it).
+pub fn smallest_exact_p(n1: usize, n2: usize) -> f64 {
+    // C(n1 + n2, n1) as a product of ratios, each step an exact binomial.
+    let c = (1..=n1).fold(1.0, |c, k| c * (n2 + k) as f64 / k as f64);
+    (2.0 / c).min(1.0)
 }
 
 /// What a report holds, as written.
@@ -178,7 +191,8 @@ fn median(v: &[f64]) -> f64 {
     }
 }
 
-/// Mann-Whitney tests between every pair of algorithms, per space.
+/// Mann-Whitney tests between every pair of algorithms, per space, their p-values corrected
+/// together (Holm): the report's table is one family of tests.
 pub fn comparisons(finals: &[FinalError], algorithms: &[String]) -> Vec<Comparison> {
     let mut out = Vec::new();
     for (i, a) in algorithms.iter().enumerate() {
@@ -196,11 +210,17 @@ pub fn comparisons(finals: &[FinalError], algorithms: &[String]) -> Vec<Comparis
                         b: b.clone(),
                         space: fa.space.clone(),
                         test,
+                        p_holm: test.p,
+                        runs: (fa.values.len(), fb.values.len()),
                         a_lower: median(&fa.values) < median(&fb.values),
                     });
                 }
             }
         }
+    }
+    let p: Vec<f64> = out.iter().map(|c| c.test.p).collect();
+    for (c, adjusted) in out.iter_mut().zip(stats::holm(&p)) {
+        c.p_holm = adjusted;
     }
     out
 }
@@ -282,12 +302,12 @@ pub fn write(dir: &Path, out: &Path) -> Result<Report, ReportError> {
         }
     }
     write_file(out.join("final_errors.csv"), &csv)?;
-    let mut csv = String::from("a,b,space,u,p,exact,a_lower\n");
+    let mut csv = String::from("a,b,space,u,p,exact,a_lower,p_holm\n");
     for c in &tests {
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{}",
-            c.a, c.b, c.space, c.test.u, c.test.p, c.test.exact, c.a_lower
+            "{},{},{},{},{},{},{},{}",
+            c.a, c.b, c.space, c.test.u, c.test.p, c.test.exact, c.a_lower, c.p_holm
         );
     }
     write_file(out.join("mann_whitney.csv"), &csv)?;
@@ -421,6 +441,53 @@ fn shares_table(h: &mut String, shares: &[TeacherShare]) {
     }
 }
 
+/// The significance level of the report's table: a comparison is shown in bold when its
+/// Holm-adjusted p is below it.
+pub const ALPHA: f64 = 0.05;
+
+/// A p-value with 2 significant digits: 0.31, 0.0079, 1.1e-5.
+fn p_text(p: f64) -> String {
+    if p >= 0.001 {
+        let digits = (1.0 - p.log10().floor()).max(2.0) as usize;
+        format!("{p:.digits$}")
+    } else {
+        format!("{p:.1e}")
+    }
+}
+
+/// What the table of tests holds and how to read it, with the smallest p-values its samples
+/// allow.
+fn significance_text(h: &mut String, tests: &[Comparison]) {
+    let m = tests.len();
+    let floor = tests
+        .iter()
+        .filter(|t| t.test.exact)
+        .map(|t| smallest_exact_p(t.runs.0, t.runs.1))
+        .fold(f64::INFINITY, f64::min);
+    let _ = write!(
+        h,
+        "<p>Two-sided Mann-Whitney U tests of the final coverage errors between every pair of algorithms, per space. p is exact when n1 n2 &le; {max}: U's distribution over every split of the pooled runs, counted with the pooled sample's ties (an algorithm stuck at 5 in a space ties all its runs there), twice its smaller tail at the observed U; above that, the normal approximation with tie and continuity corrections, marked. The {m} tests of the table are one family: <b>Holm</b> is p after Holm's step-down correction across all of them (the i-th smallest p of m multiplied by m - i + 1, never below the one before), which keeps the chance of any false finding in the table below the level. <b>Bold</b>: Holm-adjusted p &lt; {ALPHA}, with the algorithm of the lower median named. ",
+        max = stats::EXACT_MAX,
+    );
+    if floor.is_finite() {
+        let holm_floor = (floor * m as f64).min(1.0);
+        let _ = write!(
+            h,
+            "With these runs no exact p can be below {} (2 / C(n1 + n2, n1), samples apart with no ties: 0.0079 for 5 runs each, 1.1e-5 for 10), so no Holm-adjusted p below {}",
+            p_text(floor),
+            p_text(holm_floor)
+        );
+        if holm_floor >= ALPHA {
+            let _ = write!(
+                h,
+                ": no difference can reach the level here, however large; more runs can"
+            );
+        }
+        h.push_str(". ");
+    }
+    h.push_str("Also in <a href=\"mann_whitney.csv\">mann_whitney.csv</a> (p_holm).</p>\n");
+}
+
 #[allow(clippy::too_many_arguments)]
 fn page(
     dir: &Path,
@@ -461,7 +528,7 @@ th {{ background: #f4f4f4; }} td:first-child {{ text-align: left; }}
     if tests.is_empty() {
         h.push_str("<p>No test: they need two algorithms with final errors.</p>\n");
     } else {
-        h.push_str("<p>Two-sided Mann-Whitney U tests of the final coverage errors between every pair of algorithms, per space (exact p-values without ties; normal approximation with tie and continuity corrections otherwise). <b>Bold</b>: p &lt; 0.05, with the algorithm of the lower median named. With n runs each the smallest exact p is 2 / C(2n, n): 0.008 for 5 runs, 0.1 for 2. Also in <a href=\"mann_whitney.csv\">mann_whitney.csv</a>.</p>\n");
+        significance_text(&mut h, tests);
         let spaces: Vec<String> = std::iter::once("all".to_string())
             .chain(data.spaces.iter().cloned())
             .filter(|s| tests.iter().any(|t| &t.space == s))
@@ -483,8 +550,18 @@ th {{ background: #f4f4f4; }} td:first-child {{ text-align: left; }}
                 match tests.iter().find(|t| t.a == a && t.b == b && &t.space == s) {
                     Some(t) => {
                         let lower = if t.a_lower { a } else { b };
-                        let cell = format!("U = {}, p = {:.3}", t.test.u, t.test.p);
-                        if t.test.p < 0.05 {
+                        let cell = format!(
+                            "U = {}, p = {}{}, Holm {}",
+                            t.test.u,
+                            p_text(t.test.p),
+                            if t.test.exact {
+                                ""
+                            } else {
+                                " (normal approx.)"
+                            },
+                            p_text(t.p_holm)
+                        );
+                        if t.p_holm < ALPHA {
                             let _ = write!(h, "<td><b>{cell}</b> ({} lower)</td>", escape(lower));
                         } else {
                             let _ = write!(h, "<td>{cell}</td>");
