@@ -8,8 +8,8 @@ use crate::context::{RunContext, RunSpec};
 use crate::error::RunError;
 use crate::outputs;
 use crate::outputs::RunOutput;
-use crate::record::{RecordConfig, RecordError, Recorder};
-use crate::run::{record_meta, Run};
+use crate::record::RecordConfig;
+use crate::run::Run;
 use agents::evaluation::MeanErrors;
 use agents::{AlgorithmConfig, ProcedureRecord, Testbench, TestbenchError};
 use common::{config, ConfigError, Setup, Space};
@@ -87,13 +87,6 @@ pub enum ExperimentError {
         #[source]
         source: RunError,
     },
-    #[error("{algorithm} run {run}: {source}")]
-    Record {
-        algorithm: String,
-        run: usize,
-        #[source]
-        source: RecordError,
-    },
     #[error("{dir}: cannot write the results: {source}")]
     Write {
         dir: PathBuf,
@@ -148,7 +141,8 @@ fn stat(v: &[f64]) -> Stat {
 /// Final errors per algorithm, per space ("all" first).
 pub type FinalTable = Vec<(String, Vec<(String, Stat)>)>;
 
-/// One run, recorded into `dir`/run.mcap when the experiment records.
+/// One run into its folder `dir`, as `sgim run` writes one: its CSV files, summary.json (with
+/// its `record` section when recorded) and run.mcap when the experiment records.
 fn one_run(
     ctx: &RunContext,
     spec: &RunSpec,
@@ -157,38 +151,18 @@ fn one_run(
     record: &RecordConfig,
     dir: &Path,
 ) -> Result<RunOutput, ExperimentError> {
-    let run_err = |source| ExperimentError::Run {
-        algorithm: spec.algorithm.name.clone(),
-        run: spec.run,
-        source,
-    };
-    let run = Run::new(ctx, spec).transfer(transfer).progress(progress);
-    if !record.enabled {
-        return run.execute().map(|f| f.output).map_err(run_err);
-    }
-    let rec_err = |source| ExperimentError::Record {
-        algorithm: spec.algorithm.name.clone(),
-        run: spec.run,
-        source,
-    };
-    std::fs::create_dir_all(dir).map_err(|source| ExperimentError::Write {
-        dir: dir.to_path_buf(),
-        source,
-    })?;
-    let mut recorder = Recorder::create(
-        &dir.join("run.mcap"),
-        ctx.setup.world(),
-        &record_meta(ctx, spec),
-        record,
-    )
-    .map_err(rec_err)?;
-    let out = run
-        .recorder(&mut recorder)
+    Run::new(ctx, spec)
+        .transfer(transfer)
+        .progress(progress)
+        .record(record)
+        .into_folder(dir)
         .execute()
-        .map_err(run_err)?
-        .output;
-    recorder.finish().map_err(rec_err)?;
-    Ok(out)
+        .map(|f| f.output)
+        .map_err(|source| ExperimentError::Run {
+            algorithm: spec.algorithm.name.clone(),
+            run: spec.run,
+            source,
+        })
 }
 
 /// A run's folder in an experiment.
@@ -449,12 +423,6 @@ impl Experiment {
             .flatten()
         {
             outputs.push(r?);
-        }
-        for o in &outputs {
-            let dir = run_dir(out, &o.algorithm, o.run);
-            outputs::write_outputs(&dir, std::slice::from_ref(o)).map_err(write_err)?;
-            let text = serde_json::to_string_pretty(&outputs::summary(o)).unwrap_or_default();
-            std::fs::write(dir.join("summary.json"), text).map_err(write_err)?;
         }
         outputs::write_outputs(out, &outputs).map_err(write_err)?;
         let table = final_table(&outputs);

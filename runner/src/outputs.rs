@@ -18,6 +18,9 @@ pub struct RunOutput {
     pub seed: u64,
     pub iterations: usize,
     pub setup: String,
+    /// How the algorithm chooses its goals and strategies (the report draws no task choices
+    /// for one that draws them at random).
+    pub choice: agents::algorithm::ChoiceMode,
     /// (iteration, coverage errors)
     pub evaluations: Vec<(usize, MeanErrors)>,
     /// (iteration, execution errors)
@@ -106,6 +109,7 @@ pub fn summary(r: &RunOutput) -> Value {
         "setup": r.setup,
         "iterations": r.iterations,
         "seed": r.seed,
+        "choice": r.choice,
         "wall_seconds": r.wall_seconds,
         "final_error": errors_json(r.evaluations.last().map(|e| &e.1)),
         "final_execution_error": errors_json(r.executions.last().map(|e| &e.1)),

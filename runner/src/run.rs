@@ -315,6 +315,8 @@ impl<'a> Run<'a> {
                 if let Some(r) = recorder.as_deref_mut() {
                     r.episode(&report);
                 }
+            } else if let Some(r) = recorder.as_deref_mut() {
+                r.idle();
             }
             done = it;
             if let Some(p) = self.progress.as_deref_mut() {
@@ -373,6 +375,7 @@ impl<'a> Run<'a> {
             seed: spec.seed,
             iterations: done,
             setup: ctx.setup.name.clone(),
+            choice: spec.algorithm.choice,
             evaluations: rows.evaluations,
             executions: rows.executions,
             choices: rows.choices,

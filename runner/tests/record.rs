@@ -379,3 +379,32 @@ fn a_recorded_action_replays_its_trajectory_over_the_table() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_learner_that_does_not_explore_records_its_evaluations_at_their_iterations() {
+    // The Teachers baseline makes no episode: its iterations still take a second each, so its
+    // 4 evaluations are 100 s apart, not all at t = 0 (issue 18, item 5).
+    let ctx = context("simulation");
+    let dir = scratch("teachers");
+    let s = RunSpec {
+        algorithm: AlgorithmConfig::shipped("Teachers").unwrap(),
+        ..spec(300, 3)
+    };
+    let path = dir.join("run.mcap");
+    let (out, _) = recorded(&ctx, &s, &path, 100);
+    assert!(out.choices.is_empty(), "Teachers makes no episode");
+    let topics = read_back(&path);
+    assert!(!topics.contains_key("/episodes"));
+    for topic in ["/evaluation", "/interest_map"] {
+        let times: Vec<(u64, u64)> = topics[topic]
+            .iter()
+            .map(|(t, v)| (*t, v["iteration"].as_u64().unwrap()))
+            .collect();
+        let expected: Vec<(u64, u64)> = [0, 100, 200, 300]
+            .iter()
+            .map(|&it| (it * 1_000_000_000, it))
+            .collect();
+        assert_eq!(times, expected, "{topic}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}

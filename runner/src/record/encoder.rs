@@ -56,6 +56,13 @@ impl EpisodeEncoder {
         }
     }
 
+    /// An iteration without an episode (a learner that does not explore: Teachers): the clock
+    /// moves on a second as for an episode, so that each evaluation keeps its iteration's time
+    /// rather than every one coming at 0.
+    pub(super) fn idle(&mut self) {
+        self.clock_ns += SECOND_NS;
+    }
+
     /// Encodes an episode and the demonstration requests it made into `out`, with its replay
     /// when it is traced, and moves the clock past it.
     pub(super) fn episode(

@@ -193,6 +193,12 @@ impl Recorder {
         self.learner_time += start.elapsed();
     }
 
+    /// Notes an iteration that made no episode (a learner that does not explore): one second
+    /// of log time, as an episode's.
+    pub fn idle(&mut self) {
+        self.encoder.idle();
+    }
+
     /// Records an evaluation and a snapshot of the interest map.
     pub fn evaluation(
         &mut self,
