@@ -7,17 +7,20 @@
 //! nothing else: a report can be made again, from results of any age, without rerunning.
 //!
 //! - [`data`]: the CSV files, read back with their headers checked;
+//! - [`runs`]: what the run folders hold besides the CSV files: how each algorithm chooses
+//!   (summary.json) and the interest map at every evaluation (run.mcap's `/interest_map`);
 //! - [`stats`]: mean, standard deviation and quartiles over runs, the Mann-Whitney U test
 //!   (exact with ties for small samples) and Holm's correction;
 //! - [`error`]: [`ReportError`], what can go wrong;
 //! - [`figures`]: evaluation over iterations (all goals and per space, coverage and execution),
 //!   strategy and task choices over time, histograms of (space, strategy) choices, the discovered
-//!   hierarchy with the ground truth marked, action sizes per space;
+//!   hierarchy with the ground truth marked, action sizes per space, the interest map over time;
 //! - this module: the tables of final errors, tests and teacher shares, and the page.
 
 pub mod data;
 pub mod error;
 pub mod figures;
+pub mod runs;
 pub mod stats;
 
 pub use error::ReportError;
@@ -240,6 +243,7 @@ fn escape(s: &str) -> String {
 /// supports (PNG and SVG), final_errors.csv, mann_whitney.csv and index.html.
 pub fn write(dir: &Path, out: &Path) -> Result<Report, ReportError> {
     let data = Data::read(dir)?;
+    let run_files = runs::read(dir);
     register_font()?;
     std::fs::create_dir_all(out).map_err(|source| ReportError::Write {
         file: out.to_path_buf(),
@@ -258,10 +262,17 @@ pub fn write(dir: &Path, out: &Path) -> Result<Report, ReportError> {
         left_out.push("execution errors: execution.csv is empty or absent".into());
     }
     figures.extend(exec);
+    let over_time = figures::choices_over_time(out, &data, &run_files)?;
+    if over_time.len() == 1 {
+        left_out.push(
+            "task choices over time: every algorithm that chose draws its goal spaces at random"
+                .into(),
+        );
+    }
     for (name, f) in [
         (
             "strategy and task choices: no learning algorithm's choices (choices.csv)",
-            figures::choices_over_time(out, &data)?,
+            over_time,
         ),
         (
             "(space, strategy) histograms: no choices (choices.csv)",
@@ -275,11 +286,18 @@ pub fn write(dir: &Path, out: &Path) -> Result<Report, ReportError> {
             "action sizes: action_sizes.csv is empty or absent",
             figures::action_sizes(out, &data)?,
         ),
+        (
+            "interest map over time: no run of an algorithm that chooses by interest has a record with /interest_map (run.mcap; --no-record writes none)",
+            figures::interest_map(out, &data, &run_files)?,
+        ),
     ] {
         if f.is_empty() {
             left_out.push(name.to_string());
         }
         figures.extend(f);
+    }
+    for p in &run_files.problems {
+        left_out.push(format!("unreadable, skipped: {p}"));
     }
     let finals = final_errors(&data.evaluation, &data.algorithms, &data.spaces);
     let exec_finals = final_errors(&data.execution, &data.algorithms, &data.spaces);
