@@ -166,8 +166,8 @@ fn tables_parse(report: &Path, algorithms: &[&str]) {
         for cell in &row[1..] {
             let (u, p, holm) = test_cell(cell);
             assert!(u >= 0.0 && u <= 2.0, "2 runs each: U <= 2 ({cell})");
-            // 2 runs each: no p below 2 / C(4, 2).
-            assert!(p >= 1.0 / 3.0 - 1e-9 && p <= 1.0, "{cell}");
+            // 2 runs each: no p below 2 / C(4, 2), shown with 2 digits (0.33).
+            assert!(p >= 0.33 && p <= 1.0, "{cell}");
             assert!(holm >= p && holm <= 1.0, "{cell}");
         }
     }
