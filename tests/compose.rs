@@ -27,7 +27,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 use support::fleet::{json, READY};
 use support::procs::{endpoint, free_port, Proc};
-use support::{root, Scratch};
+use support::{copy_tree, root, Scratch};
 
 /// The compose network's names, as docker-compose.yml and configs/zenoh/client-docker.json5
 /// write them.
@@ -792,19 +792,6 @@ const NO_SUCH_BIN: &str = "no-such-binary-stub-check";
 
 fn sources_len(copy: &str) -> usize {
     copy_parts(copy).1.len()
-}
-
-fn copy_tree(from: &Path, to: &Path) {
-    if from.is_dir() {
-        std::fs::create_dir_all(to).unwrap();
-        for e in std::fs::read_dir(from).unwrap() {
-            let e = e.unwrap();
-            copy_tree(&e.path(), &to.join(e.file_name()));
-        }
-    } else {
-        std::fs::create_dir_all(to.parent().unwrap()).unwrap();
-        std::fs::copy(from, to).unwrap();
-    }
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ mod support;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
-use support::{ok, refused, root, sgim, Scratch};
+use support::{copy_tree, ok, refused, root, sgim, Scratch};
 
 /// Two algorithms x 3 runs: 6 pairs, so that each of 2 shards holds pairs of both algorithms
 /// and of several runs (pair k = algorithm x 3 + run goes to shard k mod 2).
@@ -280,16 +280,4 @@ fn bad_shards_are_refused() {
         &["shards of 3 and of 2"],
     );
     assert!(!Path::new(&out).exists(), "nothing written when refused");
-}
-
-fn copy_tree(from: &Path, to: &Path) {
-    if from.is_dir() {
-        std::fs::create_dir_all(to).unwrap();
-        for e in std::fs::read_dir(from).unwrap() {
-            let e = e.unwrap();
-            copy_tree(&e.path(), &to.join(e.file_name()));
-        }
-    } else {
-        std::fs::copy(from, to).unwrap();
-    }
 }
