@@ -7,7 +7,7 @@
 //! Also what the final inverse model does with each goal: the procedural space its procedure
 //! search chooses (the hierarchy), its route and its action's size.
 
-use crate::inverse_model::Route;
+use crate::inverse_model::{Route, Solved};
 use crate::learner::Learner;
 use crate::testbench::Goal;
 use common::Space;
@@ -59,11 +59,12 @@ pub fn execution<'a>(
 ) -> MeanErrors {
     let d_thres = learner.config().params.d_thres;
     let world = learner.world();
+    let mut solved = Solved::default();
     let errs: Vec<(Space, f64)> = goals
         .into_iter()
         .map(|g| {
             let e = learner
-                .inverse(g.space, &g.values)
+                .inverse_solved(g.space, &g.values, &mut solved)
                 .and_then(|plan| world.execute(&plan.action, rng).ok())
                 .and_then(|ep| {
                     ep.final_outcomes()
@@ -94,8 +95,9 @@ pub struct Routes {
 /// action's size. Goals M has nothing for count in `hierarchy` only.
 pub fn routes<'a>(learner: &Learner, goals: impl IntoIterator<Item = &'a Goal>) -> Routes {
     let mut out = Routes::default();
+    let mut solved = Solved::default();
     for g in goals {
-        let (plan, chosen) = learner.inverse_and_procedure_space(g.space, &g.values);
+        let (plan, chosen) = learner.inverse_and_procedure_space(g.space, &g.values, &mut solved);
         *out.hierarchy.entry((g.space, chosen)).or_default() += 1;
         if let Some(plan) = plan {
             *out.routes.entry((g.space, plan.route)).or_default() += 1;

@@ -13,7 +13,7 @@ use crate::competence::{competence, interest};
 use crate::error::LearnerError;
 use crate::error::StateError;
 use crate::interest_map::{Choice, InterestMap};
-use crate::inverse_model::{inverse, Plan};
+use crate::inverse_model::{inverse, inverse_solved, Plan, Solved};
 use crate::memory::Memory;
 use crate::memory::ProcedureRecord;
 use crate::stats::LearnerStats;
@@ -271,17 +271,24 @@ impl Learner {
         inverse(&self.memory, space, goal, self.params.max_depth)
     }
 
+    /// M(goal), reusing the subgoals `solved` holds (goal after goal of a testbench).
+    pub fn inverse_solved(&self, space: Space, goal: &[f64], solved: &mut Solved) -> Option<Plan> {
+        inverse_solved(&self.memory, space, goal, self.params.max_depth, solved)
+    }
+
     /// M(goal) and the procedural space its procedure search chooses, searched once.
     pub fn inverse_and_procedure_space(
         &self,
         space: Space,
         goal: &[f64],
+        solved: &mut Solved,
     ) -> (Option<Plan>, Option<(Space, Space)>) {
         crate::inverse_model::inverse_and_procedure_space(
             &self.memory,
             space,
             goal,
             self.params.max_depth,
+            solved,
         )
     }
 

@@ -21,7 +21,7 @@ pub mod perturbation;
 
 use crate::algorithm::{AlgorithmConfig, Autonomous, LearnerParams, TeacherOffer};
 use crate::error::{LearnerError, StrategyError};
-use crate::inverse_model::inverse;
+use crate::inverse_model::{inverse_solved, Solved};
 use crate::memory::{Candidate, Memory};
 use crate::regression::Sample;
 use crate::stats::LearnerStats;
@@ -95,8 +95,10 @@ impl Explorer<'_> {
     fn carry_out(&mut self, procedure: &Procedure) -> Action {
         let depth = self.params.max_depth.saturating_sub(1);
         let mut parts = Vec::with_capacity(2);
+        // The two subgoals' searches often reach the same stored procedures.
+        let mut solved = Solved::default();
         for (s, g) in procedure.spaces.iter().zip(&procedure.subgoals) {
-            match inverse(self.memory, *s, g, depth) {
+            match inverse_solved(self.memory, *s, g, depth, &mut solved) {
                 Some(plan) => parts.push(plan.action),
                 None => parts.push(self.random_action(1)),
             }
