@@ -49,6 +49,60 @@ impl Frame {
     }
 }
 
+/// The shape of a constant rotation B (a joint's origin), for chaining R B with only the
+/// products that can change a sum. R B is summed column by column as nalgebra does it,
+/// (R0 b0j + R1 b1j) + R2 b2j: a term whose factor is exactly 0 adds a zero, one whose factor is
+/// exactly 1 is the column itself, so leaving them out gives the same bits (a zero's sign
+/// aside). URDF origins are mostly quarter turns about x: the first row and column are those of
+/// the identity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Shape {
+    Identity,
+    /// [[1, 0, 0], [0, b11, b12], [0, b21, b22]].
+    AboutX,
+    General,
+}
+
+impl Shape {
+    fn of(b: &Matrix3<f64>) -> Shape {
+        let e0 = b[(0, 0)] == 1.0
+            && b[(1, 0)] == 0.0
+            && b[(2, 0)] == 0.0
+            && b[(0, 1)] == 0.0
+            && b[(0, 2)] == 0.0;
+        if !e0 {
+            Shape::General
+        } else if b[(1, 1)] == 1.0 && b[(2, 2)] == 1.0 && b[(1, 2)] == 0.0 && b[(2, 1)] == 0.0 {
+            Shape::Identity
+        } else {
+            Shape::AboutX
+        }
+    }
+
+    /// `pose` followed by `local`, whose rotation has this shape: [`Frame::then`], bit for bit.
+    #[inline]
+    fn then(&self, pose: &Frame, local: &Frame) -> Frame {
+        let r = &pose.rot;
+        let rot = match self {
+            Shape::General => r * local.rot,
+            Shape::Identity => *r,
+            Shape::AboutX => {
+                let b = &local.rot;
+                let (c0, c1, c2) = (r.column(0), r.column(1), r.column(2));
+                Matrix3::from_columns(&[
+                    c0.into_owned(),
+                    c1 * b[(1, 1)] + c2 * b[(2, 1)],
+                    c1 * b[(1, 2)] + c2 * b[(2, 2)],
+                ])
+            }
+        };
+        Frame {
+            rot,
+            pos: pose.pos + r * local.pos,
+        }
+    }
+}
+
 /// A joint's range and speed limit, from the URDF.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JointLimits {
@@ -88,8 +142,9 @@ pub struct Chain {
     pub base: String,
     pub tip: String,
     joints: Vec<ChainJoint>,
-    /// Each joint's origin as a frame, and whether it turns about its own z (the fast path).
-    origins: Vec<(Frame, bool)>,
+    /// Each joint's origin as a frame, its rotation's shape, and whether the joint turns about
+    /// its own z (the fast path).
+    origins: Vec<(Frame, Shape, bool)>,
     dof: usize,
 }
 
@@ -101,7 +156,10 @@ impl Chain {
             .count();
         let origins = joints
             .iter()
-            .map(|j| (Frame::from_isometry(&j.origin), j.kind.is_z()))
+            .map(|j| {
+                let f = Frame::from_isometry(&j.origin);
+                (f, Shape::of(&f.rot), j.kind.is_z())
+            })
             .collect();
         Chain {
             base,
@@ -184,10 +242,10 @@ impl Chain {
         debug_assert_eq!(frames.len(), self.joints.len());
         let mut pose = Frame::identity();
         let mut qi = 0;
-        for ((joint, (origin, about_z)), frame) in
+        for ((joint, (origin, shape, about_z)), frame) in
             self.joints.iter().zip(&self.origins).zip(frames.iter_mut())
         {
-            pose = pose.then(origin);
+            pose = shape.then(&pose, origin);
             if let JointKind::Revolute { axis, .. } = &joint.kind {
                 let angle = q[qi];
                 let (s, c) = sc[qi];
@@ -256,6 +314,68 @@ pub fn advance_sin_cos(sc: (f64, f64), a_new: f64, d: f64) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The shaped products against nalgebra's, bit for bit, on random poses and the rotations
+    /// of URDF origins (rpy quarter turns, as the shipped YuMi's), and a general one.
+    #[test]
+    // 1.570796 is the URDF's quarter turn (configs/robots/yumi.urdf), not pi / 2.
+    #[allow(clippy::approx_constant)]
+    fn shaped_chaining_is_nalgebras_bit_for_bit() {
+        use nalgebra::UnitQuaternion;
+        let rpys = [
+            (1.570796, 0.0, 0.0),
+            (-1.570796, 0.0, 0.0),
+            (0.0, 0.0, 0.0),
+            (0.3, 0.0, 0.0),
+            (1.570796, -1.570796, 0.0),
+            (-0.9795, -0.5682, -2.3155),
+        ];
+        let mut shapes = Vec::new();
+        let mut x: f64 = 0.1;
+        let mut next = || {
+            x = (x * 12.9898 + 0.233).sin() * 43758.5453;
+            x -= x.floor();
+            2.0 * x - 1.0
+        };
+        for (r, p, y) in rpys {
+            let iso = Isometry3::from_parts(
+                Translation3::new(0.03, 0.0, 0.1),
+                UnitQuaternion::from_euler_angles(r, p, y),
+            );
+            let local = Frame::from_isometry(&iso);
+            let shape = Shape::of(&local.rot);
+            shapes.push(shape);
+            for _ in 0..500 {
+                let axis = Unit::new_normalize(Vector3::new(next(), next(), next()));
+                let pose = Frame {
+                    rot: *Rotation3::from_axis_angle(&axis, 3.0 * next()).matrix(),
+                    pos: Vector3::new(next(), next(), next()),
+                };
+                let want = pose.then(&local);
+                let got = shape.then(&pose, &local);
+                let bits = |f: &Frame| -> Vec<u64> {
+                    f.rot
+                        .iter()
+                        .chain(f.pos.iter())
+                        .map(|v| (v + 0.0).to_bits())
+                        .collect()
+                };
+                assert_eq!(bits(&got), bits(&want), "{shape:?} from rpy {r} {p} {y}");
+            }
+        }
+        assert_eq!(
+            shapes,
+            [
+                Shape::AboutX,
+                Shape::AboutX,
+                Shape::Identity,
+                // Through a quaternion, 0.3 about x leaves a rounding off the first column.
+                Shape::General,
+                Shape::General,
+                Shape::General
+            ]
+        );
+    }
 
     #[test]
     fn advancing_sin_cos_matches_sin_cos() {
