@@ -35,32 +35,33 @@ fn scratch(name: &str) -> PathBuf {
     d
 }
 
-/// A subset of JSON Schema (type, properties, required, items, additionalProperties): what the
-/// record's schemas use. Returns the first violation.
+/// A subset of JSON Schema (type, properties, required, items), held to the rules of Foxglove's
+/// JSON Schema parser (Lichtblick's parseJsonSchema, which tests/viewer runs itself): one type
+/// per field, items for every array and no array of arrays, and an object holds only the
+/// properties its schema declares (the parser ignores `additionalProperties`, so a panel would
+/// not offer another). Returns the first violation.
 fn validate(schema: &Value, v: &Value, at: &str) -> Result<(), String> {
-    if let Some(t) = schema.get("type") {
-        let types: Vec<&str> = match t {
-            Value::String(s) => vec![s.as_str()],
-            Value::Array(a) => a.iter().filter_map(Value::as_str).collect(),
-            _ => vec![],
-        };
-        let ok = types.iter().any(|t| match *t {
-            "object" => v.is_object(),
-            "array" => v.is_array(),
-            "string" => v.is_string(),
-            "number" => v.is_number(),
-            "integer" => v.is_i64() || v.is_u64(),
-            "boolean" => v.is_boolean(),
-            "null" => v.is_null(),
-            _ => false,
-        });
-        if !ok {
-            return Err(format!("{at}: {v} is not of type {t}"));
-        }
+    let Some(t) = schema.get("type").and_then(Value::as_str) else {
+        return Err(format!(
+            "{at}: the schema's type is not one string: {schema}"
+        ));
+    };
+    let ok = match t {
+        "object" => v.is_object(),
+        "array" => v.is_array(),
+        "string" => v.is_string(),
+        "number" => v.is_number(),
+        "integer" => v.is_i64() || v.is_u64(),
+        "boolean" => v.is_boolean(),
+        _ => false,
+    };
+    if !ok {
+        return Err(format!("{at}: {v} is not of type {t}"));
     }
-    if let (Some(req), Some(obj)) = (schema.get("required"), v.as_object()) {
-        for k in req
-            .as_array()
+    if let Some(obj) = v.as_object() {
+        for k in schema
+            .get("required")
+            .and_then(Value::as_array)
             .into_iter()
             .flatten()
             .filter_map(Value::as_str)
@@ -69,21 +70,21 @@ fn validate(schema: &Value, v: &Value, at: &str) -> Result<(), String> {
                 return Err(format!("{at}: required field {k} is missing"));
             }
         }
-    }
-    if let Some(obj) = v.as_object() {
         let props = schema.get("properties").and_then(Value::as_object);
         for (k, x) in obj {
             match props.and_then(|p| p.get(k)) {
                 Some(s) => validate(s, x, &format!("{at}.{k}"))?,
-                None => {
-                    if let Some(s) = schema.get("additionalProperties") {
-                        validate(s, x, &format!("{at}.{k}"))?;
-                    }
-                }
+                None => return Err(format!("{at}.{k}: not declared in the schema")),
             }
         }
     }
-    if let (Some(items), Some(arr)) = (schema.get("items"), v.as_array()) {
+    if let Some(arr) = v.as_array() {
+        let Some(items) = schema.get("items") else {
+            return Err(format!("{at}: an array schema without items"));
+        };
+        if items.get("type").and_then(Value::as_str) == Some("array") {
+            return Err(format!("{at}: an array of arrays"));
+        }
         for (i, x) in arr.iter().enumerate() {
             validate(items, x, &format!("{at}[{i}]"))?;
         }
@@ -221,7 +222,21 @@ fn a_recorded_run_reads_back_with_its_schemas_and_counts() {
         region["interest"].as_array().unwrap().len(),
         strategies.len()
     );
-    assert!(spaces[0]["mean_interest"]["autonomous_action"].is_number());
+    for st in strategies {
+        assert!(spaces[0]["mean_interest"][st.as_str().unwrap()].is_number());
+    }
+    // Fields without a value are absent, never null.
+    for (_, e) in episodes {
+        for k in ["teacher", "teacher_failed", "procedure", "goal_distance"] {
+            assert!(!e.get(k).is_some_and(Value::is_null), "{k} null in {e}");
+        }
+    }
+    assert!(episodes.iter().any(|(_, e)| e.get("procedure").is_some()));
+    for (_, a) in &topics["/teachers/answers"] {
+        let ok = a["ok"].as_bool().unwrap();
+        assert_eq!(a.get("error").is_none(), ok, "{a}");
+        assert_eq!(a.get("kind").is_some(), ok, "{a}");
+    }
     let requests: usize = out.teacher_requests.iter().map(|r| r.1).sum();
     assert!(requests > 0, "SGIM-PB asked its teachers");
     assert_eq!(topics["/teachers/requests"].len(), requests);
@@ -322,6 +337,18 @@ fn a_recorded_action_replays_its_trajectory_over_the_table() {
     let topics = read_back(&path);
     assert_eq!(summary.traced_episodes, 1);
     assert_eq!(topics["/episodes"].len(), 1);
+    let given = &topics["/episodes"][0].1;
+    assert!(
+        given.get("space").is_none() && given.get("goal").is_none(),
+        "a given action has no goal: {given}"
+    );
+    assert_eq!(
+        given["primitives"][0]["parameters"]
+            .as_array()
+            .unwrap()
+            .len(),
+        action.primitives().next().unwrap().len()
+    );
     assert_eq!(
         topics["/tf"].len(),
         steps + 1,

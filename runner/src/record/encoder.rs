@@ -93,7 +93,7 @@ impl EpisodeEncoder {
                 teacher_failed: v.teacher_failed,
                 length: v.action.len(),
                 primitives: messages::PrimitivesMsg(v.action),
-                procedure: v.procedure,
+                procedure: v.procedure.map(messages::ProcedureMsg),
                 steps: messages::StepsMsg(v.episode),
                 outcomes: messages::OutcomesMsg(&final_outcomes),
                 goal_distance: v

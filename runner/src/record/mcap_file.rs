@@ -1,13 +1,17 @@
 //! The MCAP file itself: its schemas, channels and metadata, and the summary of what it holds.
 
 use super::{messages, scene, RecordError};
+use common::Space;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-/// Bumped whenever a channel's message layout changes.
-pub const FORMAT_VERSION: u32 = 1;
+/// Bumped whenever a channel's message layout changes. 2: schemas that Foxglove's parser reads
+/// (Foxglove's own for the 3D channels; no null, no array of arrays, maps keyed by space or
+/// strategy declared), optional fields absent rather than null, primitives as
+/// `{"parameters"}` objects and procedures as `{"subgoals": [{"space", "goal"}]}`.
+pub const FORMAT_VERSION: u32 = 2;
 
 /// What a finished record holds.
 #[derive(Debug, Clone, PartialEq)]
@@ -55,16 +59,20 @@ pub(super) struct McapFile {
     writer: mcap::Writer<BufWriter<std::fs::File>>,
     path: PathBuf,
     channels: Vec<Channel>,
+    /// The world's spaces, which the schemas of outcomes and errors declare.
+    spaces: Vec<Space>,
     /// Reused for every message encoded here, so that writing allocates nothing.
     scratch: Vec<u8>,
 }
 
 impl McapFile {
     /// Creates `path` with a channel per topic and the `sgim.run` metadata record, the format's
-    /// version included.
+    /// version included. `/interest_map` is not among `topics`: its schema names the learner's
+    /// strategies, so its channel is added by [`McapFile::add_interest_map`].
     pub(super) fn create(
         path: &Path,
         topics: &[&'static str],
+        spaces: &[Space],
         mut metadata: BTreeMap<String, String>,
     ) -> Result<McapFile, RecordError> {
         metadata.insert("format".into(), FORMAT_VERSION.to_string());
@@ -79,36 +87,78 @@ impl McapFile {
             .compression_level(1)
             .create(BufWriter::new(file))
             .map_err(|e| mcap_err(path, e))?;
-        let mut channels = Vec::new();
-        for &topic in topics {
-            let (name, schema) = messages::schema(topic)
-                .or_else(|| scene::schema(topic))
-                .ok_or_else(|| mcap_err(path, format!("no schema for {topic}")))?;
-            let text = serde_json::to_vec(&schema).map_err(|e| mcap_err(path, e))?;
-            let schema_id = writer
-                .add_schema(name, "jsonschema", &text)
-                .map_err(|e| mcap_err(path, e))?;
-            let id = writer
-                .add_channel(schema_id, topic, "json", &BTreeMap::new())
-                .map_err(|e| mcap_err(path, e))?;
-            channels.push(Channel {
-                topic,
-                id,
-                written: 0,
-            });
-        }
         writer
             .write_metadata(&mcap::records::Metadata {
                 name: "sgim.run".into(),
                 metadata,
             })
             .map_err(|e| mcap_err(path, e))?;
-        Ok(McapFile {
+        let mut file = McapFile {
             writer,
             path: path.to_path_buf(),
-            channels,
+            channels: Vec::new(),
+            spaces: spaces.to_vec(),
             scratch: Vec::with_capacity(4096),
-        })
+        };
+        for &topic in topics {
+            file.add_channel(topic, &[])?;
+        }
+        Ok(file)
+    }
+
+    /// Adds the channel of `topic`, its schema made for the file's spaces and `strategies`.
+    fn add_channel(
+        &mut self,
+        topic: &'static str,
+        strategies: &[String],
+    ) -> Result<(), RecordError> {
+        let path = &self.path;
+        let keys = messages::SchemaKeys {
+            spaces: &self.spaces,
+            strategies,
+        };
+        let (name, text) = match messages::schema(topic, keys) {
+            Some((name, schema)) => (
+                name,
+                serde_json::to_vec(&schema).map_err(|e| mcap_err(path, e))?,
+            ),
+            None => {
+                let (name, published) = scene::schema(topic)
+                    .ok_or_else(|| mcap_err(path, format!("no schema for {topic}")))?;
+                // Compact: the published files are indented, and each record repeats its
+                // schemas in its summary.
+                let v: serde_json::Value =
+                    serde_json::from_str(published).map_err(|e| mcap_err(path, e))?;
+                (name, serde_json::to_vec(&v).map_err(|e| mcap_err(path, e))?)
+            }
+        };
+        let schema_id = self
+            .writer
+            .add_schema(name, "jsonschema", &text)
+            .map_err(|e| mcap_err(path, e))?;
+        let id = self
+            .writer
+            .add_channel(schema_id, topic, "json", &BTreeMap::new())
+            .map_err(|e| mcap_err(path, e))?;
+        self.channels.push(Channel {
+            topic,
+            id,
+            written: 0,
+        });
+        Ok(())
+    }
+
+    /// Adds the `/interest_map` channel for the learner's `strategies`, once: its schema declares
+    /// `mean_interest` with a property per strategy, so that a plot path names one.
+    pub(super) fn add_interest_map(&mut self, strategies: &[String]) -> Result<(), RecordError> {
+        if self
+            .channels
+            .iter()
+            .any(|c| c.topic == messages::INTEREST_MAP)
+        {
+            return Ok(());
+        }
+        self.add_channel(messages::INTEREST_MAP, strategies)
     }
 
     /// Writes a message already encoded as JSON (a topic without a channel is skipped).

@@ -2,6 +2,16 @@
 //! that describes it. Foxglove reads the schema to offer every field to its plot and table panels,
 //! so the layouts stay flat and named (`coverage.all`, `goal_distance`, ...) rather than nested
 //! in arrays of pairs.
+//!
+//! Foxglove's JSON Schema parser (Lichtblick's `parseJsonSchema`, which tests/viewer runs on every
+//! channel) takes only a subset of JSON Schema, and drops a topic whose schema leaves it: each
+//! field has one `type` (no `["string", "null"]`), an array has `items` of a scalar or object
+//! type (no array of arrays), and an object's fields are its `properties` (`additionalProperties`
+//! is ignored, so a map offers no field). The schemas here keep to it and still describe the
+//! messages exactly: a field that may be missing is absent from the message, never `null`; a
+//! vector of vectors is an array of objects (`primitives[i].parameters`); and a map keyed by
+//! space or strategy declares a property per space of the world or strategy of the learner,
+//! which is why [`schema`] takes them.
 
 use agents::evaluation::MeanErrors;
 use common::teacher::{Demo, Procedure};
@@ -260,6 +270,13 @@ impl Serialize for StepsMsg<'_> {
     }
 }
 
+/// One primitive of an action: `{"parameters": [...]}` (an object rather than a bare vector, for
+/// the viewer's parser takes no array of arrays).
+#[derive(Serialize)]
+pub struct PrimitiveMsg<'a> {
+    pub parameters: Dec5<'a>,
+}
+
 /// An action's primitives, serialised in place.
 pub struct PrimitivesMsg<'a>(pub &'a Action);
 
@@ -268,35 +285,70 @@ impl Serialize for PrimitivesMsg<'_> {
         use serde::ser::SerializeSeq;
         let mut seq = s.serialize_seq(Some(self.0.len()))?;
         for p in self.0.primitives() {
-            seq.serialize_element(&Dec5(p))?;
+            seq.serialize_element(&PrimitiveMsg {
+                parameters: Dec5(p),
+            })?;
         }
         seq.end()
     }
 }
 
-/// One message of `/episodes`.
+/// One subgoal of a procedure: its space and the goal in it.
+#[derive(Serialize)]
+pub struct SubgoalMsg<'a> {
+    pub space: Space,
+    pub goal: Dec5<'a>,
+}
+
+/// A procedure as `{"subgoals": [{"space", "goal"}, {"space", "goal"}]}`: M(subgoals[0].goal),
+/// then M(subgoals[1].goal).
+pub struct ProcedureMsg<'a>(pub &'a Procedure);
+
+impl Serialize for ProcedureMsg<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let p = self.0;
+        let subgoals = [0, 1].map(|i| SubgoalMsg {
+            space: p.spaces[i],
+            goal: Dec5(&p.subgoals[i]),
+        });
+        let mut m = s.serialize_struct("ProcedureMsg", 1)?;
+        m.serialize_field("subgoals", &subgoals)?;
+        m.end()
+    }
+}
+
+/// One message of `/episodes`. Optional fields are absent when they have no value (the viewer's
+/// parser takes no `null` type).
 #[derive(Serialize)]
 pub struct EpisodeMsg<'a> {
     pub iteration: usize,
     /// The goal's space (none for a recorded action that had no goal).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub space: Option<Space>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub goal: Option<Dec5<'a>>,
     pub strategy: &'a str,
     /// `autonomous_action`, `autonomous_procedure`, `action_teacher`, `procedural_teacher` or
     /// `given` (a recorded action).
     pub strategy_kind: &'static str,
     /// The teacher mimicked, if any.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub teacher: Option<&'a str>,
     /// The teacher whose request failed (the episode then explored alone).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub teacher_failed: Option<&'a str>,
     /// Number of primitives of the action.
     pub length: usize,
     pub primitives: PrimitivesMsg<'a>,
-    pub procedure: Option<&'a Procedure>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub procedure: Option<ProcedureMsg<'a>>,
     pub steps: StepsMsg<'a>,
     /// What the whole action reached: the last completed step's outcomes.
     pub outcomes: OutcomesMsg<'a>,
-    /// Nearest normalised distance from the goal to what the episode reached in its space.
+    /// Nearest normalised distance from the goal to what the episode reached in its space;
+    /// absent when it reached nothing there.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub goal_distance: Option<f32>,
     pub collided: bool,
 }
@@ -368,20 +420,26 @@ pub struct RequestMsg<'a> {
     pub goal: Dec5<'a>,
 }
 
-/// One message of `/teachers/answers`.
+/// One message of `/teachers/answers`: `error` for a refusal, the others for a demonstration,
+/// each absent when it has no value.
 #[derive(Serialize)]
 pub struct AnswerMsg<'a> {
     pub iteration: usize,
     pub teacher: &'a str,
     pub space: Space,
     pub ok: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
     /// `action` or `procedure`.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub kind: Option<&'static str>,
     /// The outcome the demonstration reaches.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub outcome: Option<Dec5<'a>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub primitives: Option<PrimitivesMsg<'a>>,
-    pub procedure: Option<&'a Procedure>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub procedure: Option<ProcedureMsg<'a>>,
 }
 
 impl<'a> AnswerMsg<'a> {
@@ -415,7 +473,7 @@ impl<'a> AnswerMsg<'a> {
             }) => {
                 m.kind = Some("procedure");
                 m.outcome = Some(Dec5(outcome));
-                m.procedure = Some(procedure);
+                m.procedure = Some(ProcedureMsg(procedure));
             }
             Err(e) => m.error = Some(e.clone()),
         }
@@ -427,60 +485,81 @@ fn numbers() -> Value {
     json!({"type": "array", "items": {"type": "number"}})
 }
 
-fn nullable(v: Value) -> Value {
-    let mut v = v;
-    if let Some(t) = v.get("type").cloned() {
-        let mut types = match t {
-            Value::Array(a) => a,
-            other => vec![other],
-        };
-        types.push(json!("null"));
-        v["type"] = Value::Array(types);
-    }
-    v
+/// An object with one property per name, each of schema `each`, none required: a map whose keys
+/// are known (the world's spaces, the learner's strategies) in a form the viewer's parser reads.
+fn keyed<'a>(names: impl IntoIterator<Item = &'a str>, each: &Value, description: &str) -> Value {
+    let properties: serde_json::Map<String, Value> = names
+        .into_iter()
+        .map(|n| (n.to_string(), each.clone()))
+        .collect();
+    json!({"type": "object", "description": description, "properties": properties})
+}
+
+fn space_names(spaces: &[Space]) -> impl Iterator<Item = &'static str> + '_ {
+    spaces.iter().map(|s| s.name())
+}
+
+fn primitives_schema() -> Value {
+    json!({"type": "array", "description": "The action's primitives, in order", "items": {
+        "type": "object",
+        "properties": {"parameters": numbers()},
+        "required": ["parameters"],
+    }})
 }
 
 fn procedure_schema() -> Value {
-    nullable(json!({
-        "type": "object",
-        "description": "A procedure: a pair of subgoals in a pair of outcome spaces",
-        "properties": {
-            "spaces": {"type": "array", "items": {"type": "string"}},
-            "subgoals": {"type": "array", "items": numbers()},
-        },
-        "required": ["spaces", "subgoals"],
-    }))
-}
-
-fn errors_schema(what: &str) -> Value {
     json!({
         "type": "object",
-        "description": format!("Mean {what} error over every goal (`all`) and per space"),
-        "properties": {"all": {"type": "number"}},
-        "additionalProperties": {"type": "number"},
-        "required": ["all"],
+        "description": "A procedure: M(subgoals[0].goal), then M(subgoals[1].goal)",
+        "properties": {
+            "subgoals": {"type": "array", "items": {
+                "type": "object",
+                "properties": {"space": {"type": "string"}, "goal": numbers()},
+                "required": ["space", "goal"],
+            }},
+        },
+        "required": ["subgoals"],
     })
 }
 
+fn errors_schema(what: &str, spaces: &[Space]) -> Value {
+    let mut s = keyed(
+        std::iter::once("all").chain(space_names(spaces)),
+        &json!({"type": "number"}),
+        &format!("Mean {what} error over every goal (`all`) and per space (those the testbench has goals in)"),
+    );
+    s["required"] = json!(["all"]);
+    s
+}
+
+/// What a schema is made for: the world's spaces (the keys of outcomes and errors) and the
+/// learner's strategies (the keys of an interest map's `mean_interest`).
+#[derive(Debug, Clone, Copy)]
+pub struct SchemaKeys<'a> {
+    pub spaces: &'a [Space],
+    pub strategies: &'a [String],
+}
+
 /// The jsonschema of each learning channel, by topic: (schema name, schema).
-pub fn schema(topic: &str) -> Option<(&'static str, Value)> {
+pub fn schema(topic: &str, keys: SchemaKeys) -> Option<(&'static str, Value)> {
+    let outcomes = |description: &str| keyed(space_names(keys.spaces), &numbers(), description);
     let s = match topic {
         EPISODES => (
             "sgim.Episode",
             json!({
                 "title": "sgim.Episode",
-                "description": "One episode: the goal, the strategy, the action and every step's outcomes",
+                "description": "One episode: the goal, the strategy, the action and every step's outcomes. space and goal are absent for a given action (sgim record), teacher when no teacher was mimicked, teacher_failed when no request failed, procedure when the action is not a procedure's, goal_distance when the action reached nothing in the goal's space",
                 "type": "object",
                 "properties": {
-                    "iteration": {"type": "integer"},
-                    "space": {"type": ["string", "null"]},
-                    "goal": nullable(numbers()),
+                    "iteration": {"type": "integer", "minimum": 0},
+                    "space": {"type": "string"},
+                    "goal": numbers(),
                     "strategy": {"type": "string"},
                     "strategy_kind": {"type": "string"},
-                    "teacher": {"type": ["string", "null"]},
-                    "teacher_failed": {"type": ["string", "null"]},
-                    "length": {"type": "integer"},
-                    "primitives": {"type": "array", "items": numbers()},
+                    "teacher": {"type": "string"},
+                    "teacher_failed": {"type": "string"},
+                    "length": {"type": "integer", "minimum": 0},
+                    "primitives": primitives_schema(),
                     "procedure": procedure_schema(),
                     "steps": {"type": "array", "items": {
                         "type": "object",
@@ -489,21 +568,16 @@ pub fn schema(topic: &str) -> Option<(&'static str, Value)> {
                             "touch": numbers(),
                             "effect": {"type": "string"},
                             "cancelled": {"type": "string"},
-                            "new_outcomes": {"type": "object", "additionalProperties": numbers()},
+                            "new_outcomes": outcomes("The outcomes this step reached or changed, by space"),
                             "lost_outcomes": {"type": "array", "items": {"type": "string"}},
                         },
                     }},
-                    "outcomes": {
-                        "type": "object",
-                        "description": "What the whole action reached, by space",
-                        "additionalProperties": numbers(),
-                    },
-                    "goal_distance": {"type": ["number", "null"]},
+                    "outcomes": outcomes("What the whole action reached, by space"),
+                    "goal_distance": {"type": "number"},
                     "collided": {"type": "boolean"},
                 },
-                "required": ["iteration", "space", "goal", "strategy", "strategy_kind", "teacher",
-                    "teacher_failed", "length", "primitives", "procedure", "steps",
-                    "outcomes", "goal_distance", "collided"],
+                "required": ["iteration", "strategy", "strategy_kind", "length", "primitives",
+                    "steps", "outcomes", "collided"],
             }),
         ),
         EVALUATION => (
@@ -513,45 +587,53 @@ pub fn schema(topic: &str) -> Option<(&'static str, Value)> {
                 "description": "Testbench errors after `iteration` episodes",
                 "type": "object",
                 "properties": {
-                    "iteration": {"type": "integer"},
-                    "coverage": errors_schema("coverage"),
-                    "execution": errors_schema("execution"),
+                    "iteration": {"type": "integer", "minimum": 0},
+                    "coverage": errors_schema("coverage", keys.spaces),
+                    "execution": errors_schema("execution", keys.spaces),
                 },
                 "required": ["iteration", "coverage", "execution"],
             }),
         ),
-        INTEREST_MAP => (
-            "sgim.InterestMap",
-            json!({
-                "title": "sgim.InterestMap",
-                "description": "The interest map at an evaluation: per space, its regions (bounds in the space's units) and their interest per strategy (in the order of `strategies`), and the mean interest of each strategy over the space's regions",
-                "type": "object",
-                "properties": {
-                    "iteration": {"type": "integer"},
-                    "strategies": {"type": "array", "items": {"type": "string"}},
-                    "spaces": {"type": "array", "items": {
-                        "type": "object",
-                        "properties": {
-                            "space": {"type": "string"},
-                            "region_count": {"type": "integer"},
-                            "mean_interest": {"type": "object", "additionalProperties": {"type": "number"}},
-                            "regions": {"type": "array", "items": {
-                                "type": "object",
-                                "properties": {
-                                    "low": numbers(),
-                                    "high": numbers(),
-                                    "points": {"type": "integer"},
-                                    "interest": {"type": "array", "items": {"type": "number"}},
-                                },
-                                "required": ["low", "high", "points", "interest"],
-                            }},
-                        },
-                        "required": ["space", "region_count", "mean_interest", "regions"],
-                    }},
-                },
-                "required": ["iteration", "strategies", "spaces"],
-            }),
-        ),
+        INTEREST_MAP => {
+            let mut mean = keyed(
+                keys.strategies.iter().map(String::as_str),
+                &json!({"type": "number"}),
+                "Mean over the space's regions of each strategy's interest",
+            );
+            mean["required"] = json!(keys.strategies);
+            (
+                "sgim.InterestMap",
+                json!({
+                    "title": "sgim.InterestMap",
+                    "description": "The interest map at an evaluation: per space, its regions (bounds in the space's units) and their interest per strategy (in the order of `strategies`), and the mean interest of each strategy over the space's regions",
+                    "type": "object",
+                    "properties": {
+                        "iteration": {"type": "integer", "minimum": 0},
+                        "strategies": {"type": "array", "items": {"type": "string"}},
+                        "spaces": {"type": "array", "items": {
+                            "type": "object",
+                            "properties": {
+                                "space": {"type": "string"},
+                                "region_count": {"type": "integer", "minimum": 0},
+                                "mean_interest": mean,
+                                "regions": {"type": "array", "items": {
+                                    "type": "object",
+                                    "properties": {
+                                        "low": numbers(),
+                                        "high": numbers(),
+                                        "points": {"type": "integer", "minimum": 0},
+                                        "interest": numbers(),
+                                    },
+                                    "required": ["low", "high", "points", "interest"],
+                                }},
+                            },
+                            "required": ["space", "region_count", "mean_interest", "regions"],
+                        }},
+                    },
+                    "required": ["iteration", "strategies", "spaces"],
+                }),
+            )
+        }
         TEACHER_REQUESTS => (
             "sgim.TeacherRequest",
             json!({
@@ -559,7 +641,7 @@ pub fn schema(topic: &str) -> Option<(&'static str, Value)> {
                 "description": "A demonstration request to a teacher",
                 "type": "object",
                 "properties": {
-                    "iteration": {"type": "integer"},
+                    "iteration": {"type": "integer", "minimum": 0},
                     "teacher": {"type": "string"},
                     "space": {"type": "string"},
                     "goal": numbers(),
@@ -571,21 +653,20 @@ pub fn schema(topic: &str) -> Option<(&'static str, Value)> {
             "sgim.TeacherAnswer",
             json!({
                 "title": "sgim.TeacherAnswer",
-                "description": "A teacher's answer: its demonstration, or why it gave none",
+                "description": "A teacher's answer: its demonstration (kind, outcome, and primitives for an action or procedure for a procedure), or why it gave none (error); the fields of the other case are absent",
                 "type": "object",
                 "properties": {
-                    "iteration": {"type": "integer"},
+                    "iteration": {"type": "integer", "minimum": 0},
                     "teacher": {"type": "string"},
                     "space": {"type": "string"},
                     "ok": {"type": "boolean"},
-                    "error": {"type": ["string", "null"]},
-                    "kind": {"type": ["string", "null"]},
-                    "outcome": nullable(numbers()),
-                    "primitives": nullable(json!({"type": "array", "items": numbers()})),
+                    "error": {"type": "string"},
+                    "kind": {"type": "string"},
+                    "outcome": numbers(),
+                    "primitives": primitives_schema(),
                     "procedure": procedure_schema(),
                 },
-                "required": ["iteration", "teacher", "space", "ok", "error", "kind", "outcome",
-                    "primitives", "procedure"],
+                "required": ["iteration", "teacher", "space", "ok"],
             }),
         ),
         _ => return None,

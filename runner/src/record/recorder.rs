@@ -44,12 +44,12 @@ fn kind_name(k: StrategyKind) -> &'static str {
     }
 }
 
-/// The channels of a learning run's record.
+/// The channels of a learning run's record made with the file; `/interest_map`'s comes with the
+/// first evaluation, whose snapshot names the learner's strategies (its schema declares them).
 fn learner_topics(with_scene: bool) -> Vec<&'static str> {
     let mut t = vec![
         messages::EPISODES,
         messages::EVALUATION,
-        messages::INTEREST_MAP,
         messages::TEACHER_REQUESTS,
         messages::TEACHER_ANSWERS,
     ];
@@ -102,7 +102,7 @@ impl Recorder {
                 .collect::<Vec<_>>()
                 .join(","),
         );
-        let file = McapFile::create(path, &learner_topics(with_scene), metadata)?;
+        let file = McapFile::create(path, &learner_topics(with_scene), world.spaces(), metadata)?;
         let writer = RecordWriter::new(file, world.clone(), config.trace_every);
         let (tx, rx) = sync_channel(QUEUED_BATCHES);
         let (recycle, recycled) = channel();

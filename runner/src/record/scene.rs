@@ -21,7 +21,7 @@ use common::table::TableConfig;
 use common::Space;
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use serde::Serialize;
-use serde_json::{json, Value};
+use serde_json::Value;
 
 pub const ARM: &str = "/scene/arm";
 pub const TABLE: &str = "/scene/table";
@@ -163,8 +163,8 @@ pub struct Text {
     pub text: String,
 }
 
-/// A `foxglove.SceneEntity`; the primitive kinds it does not use stay empty arrays, which every
-/// version of the 3D panel accepts.
+/// A `foxglove.SceneEntity`; the primitive kinds it does not use (and its metadata) stay empty
+/// arrays, which Foxglove's schema requires and every version of the 3D panel accepts.
 #[derive(Serialize)]
 pub struct Entity {
     pub timestamp: Time,
@@ -496,162 +496,18 @@ impl Scene {
     }
 }
 
-fn time_schema() -> Value {
-    json!({
-        "type": "object",
-        "title": "time",
-        "properties": {
-            "sec": {"type": "integer", "minimum": 0},
-            "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999},
-        },
-        "required": ["sec", "nsec"],
-    })
-}
+/// Foxglove's published JSON schemas of the 3D channels, embedded as they are published (the
+/// npm package @foxglove/schemas 2.1.0, MIT; foxglove/README.md says how they were taken): the 3D
+/// panel recognises the messages by these names, and the viewer's parser reads these schemas
+/// whole. tests/viewer checks that the record holds exactly them.
+const SCENE_UPDATE: &str = include_str!("foxglove/SceneUpdate.json");
+const FRAME_TRANSFORMS: &str = include_str!("foxglove/FrameTransforms.json");
 
-fn vector_schema() -> Value {
-    json!({
-        "title": "foxglove.Vector3",
-        "type": "object",
-        "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}},
-        "required": ["x", "y", "z"],
-    })
-}
-
-fn quaternion_schema() -> Value {
-    json!({
-        "title": "foxglove.Quaternion",
-        "type": "object",
-        "properties": {
-            "x": {"type": "number"}, "y": {"type": "number"},
-            "z": {"type": "number"}, "w": {"type": "number"},
-        },
-        "required": ["x", "y", "z", "w"],
-    })
-}
-
-fn pose_schema() -> Value {
-    json!({
-        "title": "foxglove.Pose",
-        "type": "object",
-        "properties": {"position": vector_schema(), "orientation": quaternion_schema()},
-        "required": ["position", "orientation"],
-    })
-}
-
-fn color_schema() -> Value {
-    json!({
-        "title": "foxglove.Color",
-        "type": "object",
-        "properties": {
-            "r": {"type": "number"}, "g": {"type": "number"},
-            "b": {"type": "number"}, "a": {"type": "number"},
-        },
-        "required": ["r", "g", "b", "a"],
-    })
-}
-
-fn primitive_schema(title: &str, extra: Value) -> Value {
-    let mut properties = json!({
-        "pose": pose_schema(),
-        "color": color_schema(),
-    });
-    let mut required = vec![json!("pose"), json!("color")];
-    if let (Some(p), Some(e)) = (properties.as_object_mut(), extra.as_object()) {
-        for (k, v) in e {
-            p.insert(k.clone(), v.clone());
-            required.push(json!(k));
-        }
-    }
-    json!({"title": title, "type": "object", "properties": properties, "required": required})
-}
-
-/// The jsonschema of each 3D channel, by topic: (schema name, schema). These are Foxglove's schema
-/// names with the fields this recorder writes; the 3D panel recognises the messages by name.
-pub fn schema(topic: &str) -> Option<(&'static str, Value)> {
+/// The jsonschema of each 3D channel, by topic: (schema name, schema text).
+pub fn schema(topic: &str) -> Option<(&'static str, &'static str)> {
     match topic {
-        ARM | TABLE => {
-            let entity = json!({
-                "title": "foxglove.SceneEntity",
-                "type": "object",
-                "properties": {
-                    "timestamp": time_schema(),
-                    "frame_id": {"type": "string"},
-                    "id": {"type": "string"},
-                    "lifetime": time_schema(),
-                    "frame_locked": {"type": "boolean"},
-                    "metadata": {"type": "array"},
-                    "arrows": {"type": "array"},
-                    "cubes": {"type": "array", "items": primitive_schema(
-                        "foxglove.CubePrimitive", json!({"size": vector_schema()}))},
-                    "spheres": {"type": "array", "items": primitive_schema(
-                        "foxglove.SpherePrimitive", json!({"size": vector_schema()}))},
-                    "cylinders": {"type": "array", "items": primitive_schema(
-                        "foxglove.CylinderPrimitive", json!({
-                            "size": vector_schema(),
-                            "bottom_scale": {"type": "number"},
-                            "top_scale": {"type": "number"},
-                        }))},
-                    "lines": {"type": "array"},
-                    "triangles": {"type": "array"},
-                    "texts": {"type": "array", "items": primitive_schema(
-                        "foxglove.TextPrimitive", json!({
-                            "billboard": {"type": "boolean"},
-                            "font_size": {"type": "number"},
-                            "scale_invariant": {"type": "boolean"},
-                            "text": {"type": "string"},
-                        }))},
-                    "models": {"type": "array"},
-                },
-                "required": ["timestamp", "frame_id", "id", "lifetime", "frame_locked",
-                    "metadata", "arrows", "cubes", "spheres", "cylinders", "lines", "triangles",
-                    "texts", "models"],
-            });
-            Some((
-                "foxglove.SceneUpdate",
-                json!({
-                    "title": "foxglove.SceneUpdate",
-                    "description": "An update to the entities displayed in a 3D scene",
-                    "type": "object",
-                    "properties": {
-                        "deletions": {"type": "array", "items": {
-                            "title": "foxglove.SceneEntityDeletion",
-                            "type": "object",
-                            "properties": {
-                                "timestamp": time_schema(),
-                                "type": {"type": "integer"},
-                                "id": {"type": "string"},
-                            },
-                        }},
-                        "entities": {"type": "array", "items": entity},
-                    },
-                    "required": ["deletions", "entities"],
-                }),
-            ))
-        }
-        TF => Some((
-            "foxglove.FrameTransforms",
-            json!({
-                "title": "foxglove.FrameTransforms",
-                "description": "An array of FrameTransform messages",
-                "type": "object",
-                "properties": {
-                    "transforms": {"type": "array", "items": {
-                        "title": "foxglove.FrameTransform",
-                        "type": "object",
-                        "properties": {
-                            "timestamp": time_schema(),
-                            "parent_frame_id": {"type": "string"},
-                            "child_frame_id": {"type": "string"},
-                            "translation": vector_schema(),
-                            "rotation": quaternion_schema(),
-                        },
-                        "required": ["timestamp", "parent_frame_id", "child_frame_id",
-                            "translation", "rotation"],
-                    }},
-                },
-                "required": ["transforms"],
-            }),
-        )),
+        ARM | TABLE => Some(("foxglove.SceneUpdate", SCENE_UPDATE)),
+        TF => Some(("foxglove.FrameTransforms", FRAME_TRANSFORMS)),
         _ => None,
     }
 }

@@ -135,6 +135,7 @@ impl RecordWriter {
             },
             false,
         )?;
+        self.file.add_interest_map(&e.map.strategies)?;
         self.file.write(messages::INTEREST_MAP, e.t, &e.map, false)
     }
 
