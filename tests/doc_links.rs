@@ -12,8 +12,9 @@
 //! - Links with a scheme (`http:`, `https:`, `mailto:`...) are skipped.
 //!
 //! Walked: every `*.md` file under the repository root except `.git/`, `target/` folders, the
-//! gitignored `results/` of runs, and the vendored upstream crates under `vendor/` (their own
-//! documentation, kept as published; `vendor/README.md` is ours and is checked). The fuzz job
+//! gitignored `results/` of runs, the vendored upstream crates under `vendor/` (their own
+//! documentation, kept as published; `vendor/README.md` is ours and is checked), and the npm
+//! packages that `npm ci` installs into `tests/viewer/node_modules/` (gitignored). The fuzz job
 //! keeps no corpus in the repository; a `corpus/` or `artifacts/` folder would be skipped too.
 //! Links inside fenced code blocks and code spans are not links and are ignored (indented code
 //! blocks are read as text: none of ours holds a link).
@@ -32,7 +33,10 @@ fn root() -> PathBuf {
 /// Folders not walked, relative to the root ("*" for a name skipped at any depth).
 fn skipped(rel: &Path) -> bool {
     let name = rel.file_name().and_then(|n| n.to_str()).unwrap_or("");
-    if matches!(name, ".git" | "target" | "corpus" | "artifacts") {
+    if matches!(
+        name,
+        ".git" | "target" | "corpus" | "artifacts" | "node_modules"
+    ) {
         return true;
     }
     let parts: Vec<&str> = rel.iter().filter_map(|c| c.to_str()).collect();
