@@ -15,6 +15,7 @@
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use serde::ser::SerializeSeq;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use std::cell::Cell;
 use std::num::NonZero;
 
 /// Points scanned linearly before they become a tree.
@@ -107,24 +108,53 @@ impl Collect for One {
     }
 }
 
-/// Offers the buffered points (the first of them at insertion index `first`) to `best`, the
-/// distance summed over the K coordinates in order: a loop of known length, which the compiler
-/// unrolls (the dimension known only at run time cost a tenth of a run's instructions).
+/// Offers the buffered points (the first of them at insertion index `first`) to `best`. The
+/// buffer is kept a coordinate per column ([`OutcomeIndex::columns`]), so that the distances of
+/// eight points at a time are computed by the same vector instructions, each summed over the K
+/// coordinates in order as a point's own loop would (the same bits); the compare with the bound
+/// comes after, one point at a time.
 fn scan<const K: usize>(
-    buffered: &[[f64; 4]],
+    columns: &[Vec<f64>; 4],
     q: &[f64; 4],
     first: usize,
     best: &mut impl Collect,
 ) {
-    for (i, p) in buffered.iter().enumerate() {
-        let mut d = 0.0;
-        for j in 0..K {
-            d += (p[j] - q[j]) * (p[j] - q[j]);
-        }
-        // Most buffered points are farther than the k found: refused without a call.
-        if d <= best.bound() {
+    const CHUNK: usize = 8;
+    let n = columns[0].len();
+    // Most buffered points are farther than the k found: refused without a call. The bound
+    // changes only when an offer is kept.
+    let mut bound = best.bound();
+    let mut offer = |d: f64, i: usize, bound: &mut f64| {
+        if d <= *bound {
             best.offer(d, first + i);
+            *bound = best.bound();
         }
+    };
+    let whole = n - n % CHUNK;
+    for start in (0..whole).step_by(CHUNK) {
+        // d = t0^2 first, not 0 + t0^2: the same value (a square is never -0).
+        let c0 = &columns[0][start..start + CHUNK];
+        let mut d: [f64; CHUNK] = std::array::from_fn(|i| (c0[i] - q[0]) * (c0[i] - q[0]));
+        for j in 1..K {
+            let c = &columns[j][start..start + CHUNK];
+            for i in 0..CHUNK {
+                d[i] += (c[i] - q[j]) * (c[i] - q[j]);
+            }
+        }
+        if d.iter().all(|&di| di > bound) {
+            continue;
+        }
+        for (i, &di) in d.iter().enumerate() {
+            offer(di, start + i, &mut bound);
+        }
+    }
+    for i in whole..n {
+        let mut d = 0.0;
+        for (j, col) in columns.iter().enumerate().take(K) {
+            let t = col[i] - q[j];
+            d = if j == 0 { t * t } else { d + t * t };
+        }
+        offer(d, i, &mut bound);
     }
 }
 
@@ -141,6 +171,9 @@ struct Level {
     len: usize,
 }
 
+/// A nearest-one query's point and its answer: (squared distance, insertion index).
+type LastOne = ([f64; 4], Option<(f64, usize)>);
+
 /// An index of points of one outcome space (2 to 4 dimensions).
 pub struct OutcomeIndex {
     dims: usize,
@@ -149,6 +182,12 @@ pub struct OutcomeIndex {
     levels: Vec<Level>,
     /// Points [0, covered) are in trees, the rest in the scanned buffer.
     covered: usize,
+    /// The buffer's points, coordinate j of each in `columns[j]` (the scan's layout).
+    columns: [Vec<f64>; 4],
+    /// The last nearest-one query and its answer: a learner asks for its goal's nearest outcome
+    /// several times in one iteration (the strategy's random probability, the search of M, the
+    /// competence before the episode) while the index is unchanged. Emptied by an insertion.
+    last_one: Cell<Option<LastOne>>,
 }
 
 impl std::fmt::Debug for OutcomeIndex {
@@ -180,6 +219,8 @@ impl OutcomeIndex {
             items: Vec::new(),
             levels: Vec::new(),
             covered: 0,
+            columns: Default::default(),
+            last_one: Cell::new(None),
         }
     }
 
@@ -197,6 +238,10 @@ impl OutcomeIndex {
         p[..self.dims].copy_from_slice(&point[..self.dims]);
         self.points.push(p);
         self.items.push(item);
+        for (col, v) in self.columns.iter_mut().zip(&p[..self.dims]) {
+            col.push(*v);
+        }
+        self.last_one.set(None);
         if self.points.len() - self.covered >= BUFFER {
             self.carry();
         }
@@ -227,12 +272,18 @@ impl OutcomeIndex {
             Ok(tree) => {
                 self.levels.push(Level { tree, start, len });
                 self.covered = start + len;
+                for col in &mut self.columns {
+                    col.clear();
+                }
             }
             // kiddo refuses only an empty slice, which never reaches here; keep scanning if it
             // ever refuses another: slower, never wrong.
             Err(_) => {
                 self.levels.clear();
                 self.covered = 0;
+                for (j, col) in self.columns.iter_mut().enumerate().take(self.dims) {
+                    *col = self.points.iter().map(|p| p[j]).collect();
+                }
             }
         }
     }
@@ -286,20 +337,29 @@ impl OutcomeIndex {
                 Tree::D4(t) => from_tree!(t, 4, l.start),
             }
         }
-        let buffered = &self.points[self.covered..];
         match self.dims {
-            2 => scan::<2>(buffered, &q, self.covered, best),
-            3 => scan::<3>(buffered, &q, self.covered, best),
-            _ => scan::<4>(buffered, &q, self.covered, best),
+            2 => scan::<2>(&self.columns, &q, self.covered, best),
+            3 => scan::<3>(&self.columns, &q, self.covered, best),
+            _ => scan::<4>(&self.columns, &q, self.covered, best),
         }
     }
 
     /// The nearest point to `query` (the first inserted among equally near ones), if any:
     /// `nearest(query, 1)` without its allocations.
     pub fn nearest_one(&self, query: &[f64]) -> Option<Neighbour> {
-        let mut best = One::default();
-        self.search(query, &mut best);
-        best.0.map(|(d, idx)| Neighbour {
+        let mut q = [0.0; 4];
+        q[..self.dims].copy_from_slice(&query[..self.dims]);
+        let found = match self.last_one.get() {
+            // The same coordinates (-0 and +0 give the same distances).
+            Some((last, found)) if last == q => found,
+            _ => {
+                let mut best = One::default();
+                self.search(query, &mut best);
+                self.last_one.set(Some((q, best.0)));
+                best.0
+            }
+        };
+        found.map(|(d, idx)| Neighbour {
             dist2: d,
             item: self.items[idx],
             point: self.points[idx],
@@ -422,6 +482,26 @@ mod tests {
         for _ in 0..200 {
             let q: Vec<f64> = (0..3).map(|_| rng.random_range(0.0..1.0)).collect();
             assert_eq!(back.nearest(&q, 5), idx.nearest(&q, 5));
+        }
+    }
+
+    /// The same query asked again and again while points arrive (as a learner asks for its
+    /// goal's nearest outcome): each answer is the brute force's, not the one remembered from
+    /// before the insertion.
+    #[test]
+    fn a_repeated_query_sees_every_insertion() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let q = [0.5, 0.5];
+        let mut idx = OutcomeIndex::new(2);
+        let mut best = f64::INFINITY;
+        for i in 0..1200u32 {
+            let p = [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)];
+            idx.insert(&p, i);
+            best = best.min((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2));
+            for _ in 0..2 {
+                let got = idx.nearest_one(&q).unwrap().dist2;
+                assert!((got - best).abs() < 1e-15, "after {i}: {got} vs {best}");
+            }
         }
     }
 
