@@ -94,7 +94,20 @@ impl PerfIndex {
     /// The record of least perf = d * gamma^len, exactly; on a tie the shorter one, then the
     /// earlier stored one.
     pub fn best(&self, query: &[f64], gamma: f64) -> Option<Best> {
-        let d_min = self.all.nearest_distance(query)?;
+        let nearest = self.all.nearest_one(query)?;
+        // Records of one length only (a learner of single primitives): that length's index holds
+        // the same points inserted in the same order as `all`, so its trees and answers are
+        // all's.
+        if let [only] = &self.by_length[..] {
+            if only.len() == self.all.len() {
+                return Some(Best {
+                    neighbour: nearest,
+                    len: 1,
+                    perf: nearest.dist2.sqrt() * gamma.powf(1.0),
+                });
+            }
+        }
+        let d_min = nearest.dist2.sqrt();
         let mut best: Option<Best> = None;
         for (i, idx) in self.by_length.iter().enumerate() {
             let len = i + 1;
@@ -178,6 +191,31 @@ mod tests {
         bincode::serde::decode_from_slice(&bytes, bincode::config::standard())
             .unwrap()
             .0
+    }
+
+    /// A memory of single primitives takes the shortcut (its one length is the whole index):
+    /// the brute force's minimum still, the first stored among equals.
+    #[test]
+    fn one_length_only_is_the_brute_force_minimum() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut idx = PerfIndex::new(2);
+        let mut points: Vec<[f64; 2]> = Vec::new();
+        for i in 0..900u32 {
+            let p = if i % 5 == 0 && i > 0 {
+                points[rng.random_range(0..points.len())]
+            } else {
+                [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)]
+            };
+            idx.insert(&p, i, 1);
+            points.push(p);
+            let q = [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)];
+            let d2 = |p: &[f64; 2]| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
+            let want = points.iter().map(d2).fold(f64::INFINITY, f64::min);
+            let got = idx.best(&q, 1.2).unwrap();
+            assert_eq!(got.len, 1);
+            assert!((got.neighbour.dist2 - want).abs() < 1e-15, "after {i}");
+            assert!((got.perf - want.sqrt() * 1.2).abs() < 1e-12);
+        }
     }
 
     #[test]
