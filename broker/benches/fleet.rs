@@ -81,6 +81,7 @@ fn simulation() -> (PathBuf, Setup) {
 const NO_RECORD: runner::RecordConfig = runner::RecordConfig {
     enabled: false,
     trace_every: 0,
+    live: None,
 };
 
 /// A client session to `ep` on the low-latency transport, as `sgim agent` opens for its

@@ -147,6 +147,7 @@ fn recorded(
     let config = RecordConfig {
         enabled: true,
         trace_every,
+        live: None,
     };
     let mut rec = Recorder::create(
         path,

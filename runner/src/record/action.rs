@@ -29,7 +29,7 @@ pub fn record_action(
     } else {
         vec![messages::EPISODES]
     };
-    let file = McapFile::create(path, &topics, world.spaces(), metadata)?;
+    let file = McapFile::create(path, &topics, world.spaces(), metadata, None)?;
     let mut writer = RecordWriter::new(file, world.clone(), 1);
     let mut encoder = EpisodeEncoder::new(world.clone(), 1);
     let mut batch = EncodedBatch::default();

@@ -15,6 +15,10 @@ pub struct RecordConfig {
     pub enabled: bool,
     /// The 3D replay channels for every Nth episode (iterations 0, N, 2N, ...); 0: none.
     pub trace_every: usize,
+    /// Also publishes every message written to this live server (`--live`); never from a
+    /// file: a server is a process's, not an experiment's.
+    #[serde(skip)]
+    pub live: Option<super::LiveServer>,
 }
 
 impl Default for RecordConfig {
@@ -22,6 +26,7 @@ impl Default for RecordConfig {
         RecordConfig {
             enabled: true,
             trace_every: DEFAULT_TRACE_EVERY,
+            live: None,
         }
     }
 }

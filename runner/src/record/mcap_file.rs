@@ -1,6 +1,6 @@
 //! The MCAP file itself: its schemas, channels and metadata, and the summary of what it holds.
 
-use super::{messages, scene, RecordError};
+use super::{messages, scene, LiveServer, RecordError};
 use common::Space;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -52,6 +52,8 @@ struct Channel {
     topic: &'static str,
     id: u16,
     written: u32,
+    /// Its id on the live server, when there is one.
+    live: Option<u32>,
 }
 
 /// The MCAP file and its channels: the one place that writes into a record.
@@ -63,17 +65,22 @@ pub(super) struct McapFile {
     spaces: Vec<Space>,
     /// Reused for every message encoded here, so that writing allocates nothing.
     scratch: Vec<u8>,
+    /// Where every channel and message also goes (`--live`): teed here, the one place every
+    /// message of a record passes, so that the live view is the file's own bytes.
+    live: Option<LiveServer>,
 }
 
 impl McapFile {
     /// Creates `path` with a channel per topic and the `sgim.run` metadata record, the format's
     /// version included. `/interest_map` is not among `topics`: its schema names the learner's
-    /// strategies, so its channel is added by [`McapFile::add_interest_map`].
+    /// strategies, so its channel is added by [`McapFile::add_interest_map`]. With `live`,
+    /// every channel and message is also published there.
     pub(super) fn create(
         path: &Path,
         topics: &[&'static str],
         spaces: &[Space],
         mut metadata: BTreeMap<String, String>,
+        live: Option<LiveServer>,
     ) -> Result<McapFile, RecordError> {
         metadata.insert("format".into(), FORMAT_VERSION.to_string());
         let file = std::fs::File::create(path).map_err(|source| RecordError::Create {
@@ -99,6 +106,7 @@ impl McapFile {
             channels: Vec::new(),
             spaces: spaces.to_vec(),
             scratch: Vec::with_capacity(4096),
+            live,
         };
         for &topic in topics {
             file.add_channel(topic, &[])?;
@@ -140,10 +148,12 @@ impl McapFile {
             .writer
             .add_channel(schema_id, topic, "json", &BTreeMap::new())
             .map_err(|e| mcap_err(path, e))?;
+        let live = self.live.as_ref().map(|l| l.advertise(topic, name, &text));
         self.channels.push(Channel {
             topic,
             id,
             written: 0,
+            live,
         });
         Ok(())
     }
@@ -183,6 +193,9 @@ impl McapFile {
             )
             .map_err(|e| mcap_err(&self.path, e))?;
         channel.written += 1;
+        if let (Some(live), Some(id)) = (&self.live, channel.live) {
+            live.publish(id, t_ns, data);
+        }
         Ok(())
     }
 

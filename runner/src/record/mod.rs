@@ -32,6 +32,7 @@
 //! - `writer`: the writer thread, which writes batches and replays episodes in 3D;
 //! - `mcap_file`: the MCAP file and its channels, and [`RecordSummary`];
 //! - `snapshot`: the interest map as the `/interest_map` channel's message;
+//! - [`live`]: [`LiveServer`], the record's messages served to Foxglove while the run learns;
 //! - `action`: [`record_action`], one given action's record (`sgim record`);
 //! - [`messages`] and [`scene`]: the channels' messages and schemas.
 
@@ -40,6 +41,7 @@ mod batch;
 mod config;
 mod encoder;
 mod error;
+pub mod live;
 mod mcap_file;
 pub mod messages;
 mod recorder;
@@ -51,6 +53,7 @@ mod writer;
 pub use action::record_action;
 pub use config::{RecordConfig, DEFAULT_TRACE_EVERY};
 pub use error::RecordError;
+pub use live::{LiveError, LiveServer, LiveStats};
 pub use mcap_file::{RecordSummary, FORMAT_VERSION};
 pub use recorder::{Recorder, RunMeta};
 pub use snapshot::interest_map_snapshot;

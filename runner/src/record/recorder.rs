@@ -102,7 +102,13 @@ impl Recorder {
                 .collect::<Vec<_>>()
                 .join(","),
         );
-        let file = McapFile::create(path, &learner_topics(with_scene), world.spaces(), metadata)?;
+        let file = McapFile::create(
+            path,
+            &learner_topics(with_scene),
+            world.spaces(),
+            metadata,
+            config.live.clone(),
+        )?;
         let writer = RecordWriter::new(file, world.clone(), config.trace_every);
         let (tx, rx) = sync_channel(QUEUED_BATCHES);
         let (recycle, recycled) = channel();
