@@ -103,6 +103,10 @@ pub struct AgentSection {
     pub demo_spin_us: Option<u64>,
     #[serde(default = "record_by_default")]
     pub record: bool,
+    /// Serves the agent's record live to Foxglove on this address (`sgim agent --live`), e.g.
+    /// "127.0.0.1:8766": each agent its own port; port 0 picks a free one, named in the agent's
+    /// log. Off when absent.
+    pub live_view: Option<std::net::SocketAddr>,
     /// Agents that must have finished before this one starts (SGIM-TL from their datasets).
     #[serde(default)]
     pub after: Vec<String>,

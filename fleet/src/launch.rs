@@ -347,6 +347,7 @@ fn agent_args(a: &AgentSection, o: &Overrides, out: &Path) -> Vec<String> {
         a.demo_timeout_ms.map(|c| c.to_string()),
     );
     opt("--demo-spin-us", a.demo_spin_us.map(|c| c.to_string()));
+    opt("--live", a.live_view.map(|c| c.to_string()));
     for t in &a.extra_teachers {
         v.extend(["--extra-teacher".into(), t.clone()]);
     }

@@ -75,6 +75,8 @@ pub struct Args {
     /// against the checkpoint).
     #[arg(long, value_name = "DIR")]
     resume: Option<PathBuf>,
+    #[command(flatten)]
+    live: super::live::LiveArgs,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -84,6 +86,7 @@ pub fn run(a: Args) -> Result<()> {
     // The learner's demonstration requests go on a low-latency session of their own (small
     // frames only; docs/fleet.md, "Latency").
     let requests = a.net.open_low_latency("configs/zenoh/client.json5")?;
+    let live = a.live.start(!a.no_record)?;
     let spec = AgentSpec {
         name: a.name,
         setup: a.setup,
@@ -107,10 +110,15 @@ pub fn run(a: Args) -> Result<()> {
         record: RecordConfig {
             enabled: !a.no_record,
             trace_every: a.trace_every,
+            live: live.clone(),
         },
         out: a.out,
     };
-    net::ready("agent", serde_json::json!({ "name": spec.name }))?;
+    let live_url = live.as_ref().map(|l| format!("ws://{}", l.local_addr()));
+    net::ready(
+        "agent",
+        serde_json::json!({ "name": spec.name, "live": live_url }),
+    )?;
     let driver = a
         .egm
         .map(|f| physical::egm_driver::factory(&f, &spec.setup, &session))
@@ -128,6 +136,7 @@ pub fn run(a: Args) -> Result<()> {
         &checkpoints,
     )
     .map_err(with_flags)?;
+    super::live::finish(live.as_ref(), &mut summary);
     summary["peak_rss_mb"] = serde_json::json!(super::progress::peak_rss_mb());
     runner::outputs::write_summary(&spec.out, &summary)?;
     super::print_json(&summary)

@@ -7,6 +7,7 @@ pub mod experiment;
 pub mod explore;
 pub mod fk;
 pub mod fleet;
+pub mod live;
 pub mod net;
 pub mod progress;
 pub mod record;

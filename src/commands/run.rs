@@ -52,6 +52,8 @@ pub struct Args {
     /// --checkpoint-every, --export-procedures and --out may change).
     #[arg(long, value_name = "DIR")]
     resume: Option<PathBuf>,
+    #[command(flatten)]
+    live: super::live::LiveArgs,
 }
 
 /// The run's flags once the checkpoint's are merged in.
@@ -191,6 +193,7 @@ pub fn run(a: Args) -> Result<()> {
         }
         None => None,
     };
+    let live_args = a.live.clone();
     let f = flags(a, resume.as_ref().map(|r| &r.0))?;
     if f.iterations == 0 || f.evaluate_every == 0 {
         bail!("--iterations and --evaluate-every must be at least 1");
@@ -210,6 +213,7 @@ pub fn run(a: Args) -> Result<()> {
         ),
         _ => {}
     }
+    let live = live_args.start(!f.no_record)?;
     // SIGINT and SIGTERM stop the run after its current iteration, checkpointed.
     let stop = super::net::stop_flag()?;
     let teachers = teachers::build_teachers(&setup).context("building the setup's teachers")?;
@@ -239,6 +243,7 @@ pub fn run(a: Args) -> Result<()> {
     let record = RecordConfig {
         enabled: !f.no_record,
         trace_every: f.trace_every,
+        live: live.clone(),
     };
     let checkpoints = (f.checkpoint_every > 0).then(|| CheckpointConfig {
         dir: f.out.clone(),
@@ -270,6 +275,7 @@ pub fn run(a: Args) -> Result<()> {
         })?;
     let (out, mut summary) = (done.output, done.summary);
     bar.finish_and_clear();
+    super::live::finish(live.as_ref(), &mut summary);
     summary["peak_rss_mb"] = serde_json::json!(super::progress::peak_rss_mb());
     outputs::write_summary(&f.out, &summary)?;
     if let Some(file) = &f.export_procedures {
