@@ -337,7 +337,12 @@ async function main() {
   console.log(`viewer: ${channels.size} topics loaded, ${total} messages read, ${wanted.length} plot paths resolved`);
 }
 
-main().catch((error) => {
-  console.error(`PROBLEM ${error.stack ?? error}`);
-  process.exit(1);
-});
+// live-client.js checks the live view's messages with the same code.
+module.exports = { checkValue, checkRequired, parseChannel, foxgloveSchemas };
+
+if (require.main === module) {
+  main().catch((error) => {
+    console.error(`PROBLEM ${error.stack ?? error}`);
+    process.exit(1);
+  });
+}
