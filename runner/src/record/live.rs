@@ -38,8 +38,8 @@ pub const SUBPROTOCOL: &str = "foxglove.websocket.v1";
 /// The address `--live` serves on when given no address: loopback only, Foxglove's usual port.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
 
-/// Messages queued for one client before the next ones are dropped for it: about 4,000 messages
-/// is several seconds of a debug build's learner and a few 3D replays, a few to 16 MB at most.
+/// Messages queued for one client before the next ones are dropped for it: a few 3D replays or
+/// thousands of episodes, a few MB (tens with long procedural episodes) at worst.
 const CLIENT_QUEUE: usize = 4096;
 
 /// Connections served at once; those beyond are closed at once, so that a flood of connections
