@@ -165,9 +165,9 @@ fn tables_parse(report: &Path, algorithms: &[&str]) {
     for row in &tests[1..] {
         for cell in &row[1..] {
             let (u, p, holm) = test_cell(cell);
-            assert!(u >= 0.0 && u <= 2.0, "2 runs each: U <= 2 ({cell})");
+            assert!((0.0..=2.0).contains(&u), "2 runs each: U <= 2 ({cell})");
             // 2 runs each: no p below 2 / C(4, 2), shown with 2 digits (0.33).
-            assert!(p >= 0.33 && p <= 1.0, "{cell}");
+            assert!((0.33..=1.0).contains(&p), "{cell}");
             assert!(holm >= p && holm <= 1.0, "{cell}");
         }
     }
