@@ -16,19 +16,18 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 use support::fleet::{broker, json, session, teacher, wait_registry, READY, SIMULATION};
 use support::procs::{endpoint, free_port, Proc};
+use support::viewer::TOPICS;
 use support::{ok, refused, root, sgim, Scratch};
 
-/// Every channel of a YuMi run's record.
-const TOPICS: [&str; 8] = [
-    "/episodes",
-    "/evaluation",
-    "/interest_map",
-    "/teachers/requests",
-    "/teachers/answers",
-    "/scene/arm",
-    "/scene/table",
-    "/tf",
-];
+/// node with the live client's packages (tests/viewer/live-client.js), or a skip.
+fn node() -> Option<PathBuf> {
+    support::viewer::node(&[
+        "@foxglove/ws-protocol",
+        "ws",
+        "@foxglove/schemas",
+        "typescript",
+    ])
+}
 
 /// The line with the address, as src/commands/live.rs prints it.
 const ANNOUNCE: &str = "sgim live view: ws://";
@@ -47,43 +46,6 @@ const LONG_RUN: [&str; 10] = [
     "--trace-every",
     "50",
 ];
-
-fn skip_or_fail(why: &str) -> Option<PathBuf> {
-    if std::env::var_os("SGIM_REQUIRE_VIEWER").is_some() {
-        panic!("SGIM_REQUIRE_VIEWER is set but {why}");
-    }
-    eprintln!(
-        "SKIPPED: {why}; install node and run `npm ci` in tests/viewer (tests/viewer/README.md) \
-         to run this test"
-    );
-    None
-}
-
-/// The node binary, when it runs and the live client's packages are installed.
-fn node() -> Option<PathBuf> {
-    let node = std::env::var_os("SGIM_NODE")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("node"));
-    let runs = Command::new(&node)
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !runs {
-        return skip_or_fail(&format!("{} does not run", node.display()));
-    }
-    let modules = root().join("tests/viewer/node_modules");
-    for package in [
-        "@foxglove/ws-protocol",
-        "ws",
-        "@foxglove/schemas",
-        "typescript",
-    ] {
-        if !modules.join(package).join("package.json").is_file() {
-            return skip_or_fail(&format!("tests/viewer/node_modules has no {package}"));
-        }
-    }
-    Some(node)
-}
 
 /// The live view's address in `p`'s log, waited for (bounded by READY).
 fn live_url(p: &mut Proc) -> String {

@@ -15,50 +15,12 @@ mod support;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use support::viewer::TOPICS;
 use support::{ok, root, sgim, Scratch};
 
-/// Every channel of a YuMi run's record.
-const TOPICS: [&str; 8] = [
-    "/episodes",
-    "/evaluation",
-    "/interest_map",
-    "/teachers/requests",
-    "/teachers/answers",
-    "/scene/arm",
-    "/scene/table",
-    "/tf",
-];
-
-fn skip_or_fail(why: &str) -> Option<PathBuf> {
-    if std::env::var_os("SGIM_REQUIRE_VIEWER").is_some() {
-        panic!("SGIM_REQUIRE_VIEWER is set but {why}");
-    }
-    eprintln!(
-        "SKIPPED: {why}; install node and run `npm ci` in tests/viewer (tests/viewer/README.md) \
-         to run this test"
-    );
-    None
-}
-
-/// The node binary, when it runs and tests/viewer's packages are installed.
+/// node with the record checker's packages (tests/viewer/check-record.js), or a skip.
 fn node() -> Option<PathBuf> {
-    let node = std::env::var_os("SGIM_NODE")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("node"));
-    let runs = Command::new(&node)
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !runs {
-        return skip_or_fail(&format!("{} does not run", node.display()));
-    }
-    let modules = root().join("tests/viewer/node_modules");
-    for package in ["@mcap/core", "@foxglove/schemas", "typescript"] {
-        if !modules.join(package).join("package.json").is_file() {
-            return skip_or_fail(&format!("tests/viewer/node_modules has no {package}"));
-        }
-    }
-    Some(node)
+    support::viewer::node(&["@mcap/core", "@foxglove/schemas", "typescript"])
 }
 
 /// The plot paths the README and docs/records.md give: backquoted `/topic.field...` of a

@@ -4,6 +4,7 @@
 pub mod fleet;
 pub mod procs;
 pub mod proxy;
+pub mod viewer;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
