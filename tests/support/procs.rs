@@ -119,10 +119,13 @@ impl Proc {
         let lines = p.lines.clone();
         std::thread::spawn(move || {
             for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-                if line.contains("\"ready\"") {
-                    let _ = tx.send(line.clone());
+                // Kept before the ready line is announced, so that a test woken by it finds the
+                // line in stdout().
+                let ready = line.contains("\"ready\"");
+                lines.lock().unwrap().push(line.clone());
+                if ready {
+                    let _ = tx.send(line);
                 }
-                lines.lock().unwrap().push(line);
             }
         });
         p.ready = rx;
