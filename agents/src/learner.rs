@@ -423,6 +423,9 @@ impl Learner {
         episode: &Episode,
     ) {
         let d_thres = self.params.d_thres;
+        // Asked first: the strategy has just asked for the goal's nearest outcome, which the
+        // index remembers until it is asked another point (the same answer, one search less).
+        let goal_before = competence(self.memory.nearest_distance(space, goal), d_thres);
         let steps: Vec<Outcomes> = episode.completed().iter().map(|s| s.outcomes).collect();
         // Every distinct outcome reached (a space's outcome repeats across steps until it changes),
         // with the competence it had before this episode.
@@ -437,7 +440,6 @@ impl Learner {
             }
             prev = *o;
         }
-        let goal_before = competence(self.memory.nearest_distance(space, goal), d_thres);
         let bounds = self.world.bounds(space);
         let goal_reached = steps
             .iter()
