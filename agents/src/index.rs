@@ -319,6 +319,18 @@ impl OutcomeIndex {
                         .nearest_one::<SquaredEuclidean<f64>>()
                         .execute();
                     best.offer(r.distance, $start + r.item as usize);
+                } else if best.bound().is_finite() {
+                    // k already found: this tree's points farther than the k-th are refused
+                    // anyway, so kiddo need not look for them (a tie at the bound loses too:
+                    // this tree's points were inserted after those found).
+                    for r in $t
+                        .query(&to_k::<$K>(&q))
+                        .nearest_n::<SquaredEuclidean<f64>>(kk)
+                        .within(best.bound())
+                        .execute()
+                    {
+                        best.offer(r.distance, $start + r.item as usize);
+                    }
                 } else {
                     for r in $t
                         .query(&to_k::<$K>(&q))
