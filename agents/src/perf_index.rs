@@ -7,7 +7,9 @@
 //! use, and as a lower bound) and once per length. The best of length n is the nearest of that
 //! length; lengths are walked shortest first, and the walk stops as soon as even the nearest
 //! distance of all, d_min, could not beat the best found at the next length
-//! (d_min * gamma^n >= best perf, valid since gamma >= 1).
+//! (d_min * gamma^n >= best perf, valid since gamma >= 1). While every record has one length
+//! (a learner of single primitives), that length's index would be the whole one, tree for
+//! tree, and is made only when a second length arrives.
 
 use crate::index::{Neighbour, OutcomeIndex};
 
@@ -15,8 +17,12 @@ use crate::index::{Neighbour, OutcomeIndex};
 #[derive(Debug)]
 pub struct PerfIndex {
     all: OutcomeIndex,
-    /// `by_length[n - 1]` holds the records of length n.
+    /// `by_length[n - 1]` holds the records of length n, once two lengths are stored.
     by_length: Vec<OutcomeIndex>,
+    /// Some(n) while every record stored has length n (a learner of single primitives, all
+    /// its life): that length's index would be `all` point for point, tree for tree, so it is
+    /// not kept twice. `by_length` is empty then.
+    one_length: Option<usize>,
 }
 
 /// The record of least perf found for a goal.
@@ -32,18 +38,49 @@ impl PerfIndex {
         PerfIndex {
             all: OutcomeIndex::new(dims),
             by_length: Vec::new(),
+            one_length: None,
         }
     }
 
     /// Rebuilds the per-length trees of a restored index (a checkpoint keeps only `all`), in the
     /// points' insertion order, so that every tree is the one the saved run had.
     pub fn rebuild(all: OutcomeIndex, len_of: impl Fn(u32) -> usize) -> Self {
-        let mut by_length: Vec<OutcomeIndex> = Vec::new();
-        let dims = all.dims();
+        let mut idx = PerfIndex::new(all.dims());
         for (point, item) in all.entries() {
-            Self::length_index(&mut by_length, dims, len_of(item)).insert(point, item);
+            idx.insert(point, item, len_of(item));
         }
-        PerfIndex { all, by_length }
+        idx
+    }
+
+    /// Adds a record of length `len` at `point` (normalised coordinates).
+    pub fn insert(&mut self, point: &[f64], item: u32, len: usize) {
+        self.index_length(point, item, len);
+        self.all.insert(point, item);
+    }
+
+    /// The per-length part of an insertion, before `all` has the point.
+    fn index_length(&mut self, point: &[f64], item: u32, len: usize) {
+        let len = len.max(1);
+        let dims = self.all.dims();
+        match self.one_length {
+            None if self.by_length.is_empty() => {
+                self.one_length = Some(len);
+                return;
+            }
+            Some(n) if n == len => return,
+            Some(n) => {
+                // A second length: length n's index is made now, from the records so far,
+                // inserted in their order as it would have been all along.
+                let mut first = OutcomeIndex::new(dims);
+                for (p, i) in self.all.entries() {
+                    first.insert(p, i);
+                }
+                *Self::length_index(&mut self.by_length, dims, n) = first;
+                self.one_length = None;
+            }
+            None => {}
+        }
+        Self::length_index(&mut self.by_length, dims, len).insert(point, item);
     }
 
     fn length_index(
@@ -56,13 +93,6 @@ impl PerfIndex {
             by_length.push(OutcomeIndex::new(dims));
         }
         &mut by_length[len - 1]
-    }
-
-    /// Adds a record of length `len` at `point` (normalised coordinates).
-    pub fn insert(&mut self, point: &[f64], item: u32, len: usize) {
-        self.all.insert(point, item);
-        let dims = self.all.dims();
-        Self::length_index(&mut self.by_length, dims, len).insert(point, item);
     }
 
     /// Every record, whatever its length.
@@ -85,9 +115,13 @@ impl PerfIndex {
 
     /// The `k` nearest records of length `len`, nearest first.
     pub fn nearest_of_length(&self, query: &[f64], len: usize, k: usize) -> Vec<Neighbour> {
-        match len.checked_sub(1).and_then(|i| self.by_length.get(i)) {
-            Some(idx) => idx.nearest(query, k),
-            None => Vec::new(),
+        match self.one_length {
+            Some(n) if n == len => self.all.nearest(query, k),
+            Some(_) => Vec::new(),
+            None => match len.checked_sub(1).and_then(|i| self.by_length.get(i)) {
+                Some(idx) => idx.nearest(query, k),
+                None => Vec::new(),
+            },
         }
     }
 
@@ -95,17 +129,14 @@ impl PerfIndex {
     /// earlier stored one.
     pub fn best(&self, query: &[f64], gamma: f64) -> Option<Best> {
         let nearest = self.all.nearest_one(query)?;
-        // Records of one length only (a learner of single primitives): that length's index holds
-        // the same points inserted in the same order as `all`, so its trees and answers are
-        // all's.
-        if let [only] = &self.by_length[..] {
-            if only.len() == self.all.len() {
-                return Some(Best {
-                    neighbour: nearest,
-                    len: 1,
-                    perf: nearest.dist2.sqrt() * gamma.powf(1.0),
-                });
-            }
+        // Records of one length only: the walk would find the shorter lengths empty and take
+        // that length's nearest, which is all's.
+        if let Some(n) = self.one_length {
+            return Some(Best {
+                neighbour: nearest,
+                len: n,
+                perf: nearest.dist2.sqrt() * gamma.powf(n as f64),
+            });
         }
         let d_min = nearest.dist2.sqrt();
         let mut best: Option<Best> = None;
@@ -215,6 +246,60 @@ mod tests {
             assert_eq!(got.len, 1);
             assert!((got.neighbour.dist2 - want).abs() < 1e-15, "after {i}");
             assert!((got.perf - want.sqrt() * 1.2).abs() < 1e-12);
+        }
+    }
+
+    /// Records of one length for a long while, then of others (the second length's arrival
+    /// makes the first one's index from the records so far): every answer is the brute
+    /// force's, before and after, and a restored index gives the same.
+    #[test]
+    fn a_late_second_length_is_indexed_from_the_records_so_far() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+        let mut idx = PerfIndex::new(2);
+        let mut records: Vec<([f64; 2], usize)> = Vec::new();
+        for i in 0..1500u32 {
+            let len = if i < 700 { 3 } else { rng.random_range(1..=4) };
+            let p = [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)];
+            idx.insert(&p, i, len);
+            records.push((p, len));
+            if i % 37 != 0 {
+                continue;
+            }
+            let q = [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)];
+            let d2 = |p: &[f64; 2]| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
+            for len in 1..=4 {
+                let mut want: Vec<(f64, u32)> = (0u32..)
+                    .zip(&records)
+                    .filter(|(_, r)| r.1 == len)
+                    .map(|(id, r)| (d2(&r.0), id))
+                    .collect();
+                want.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                want.truncate(5);
+                let got: Vec<(f64, u32)> = idx
+                    .nearest_of_length(&q, len, 5)
+                    .iter()
+                    .map(|n| (n.dist2, n.item))
+                    .collect();
+                assert_eq!(got, want, "after {i}, length {len}");
+            }
+            let want = records
+                .iter()
+                .map(|(p, n)| d2(p).sqrt() * 1.2f64.powf(*n as f64))
+                .fold(f64::INFINITY, f64::min);
+            let got = idx.best(&q, 1.2).unwrap();
+            assert!((got.perf - want).abs() < 1e-12, "after {i}");
+            assert_eq!(records[got.neighbour.item as usize].1, got.len);
+        }
+        let rebuilt = PerfIndex::rebuild(serde_roundtrip(&idx.all), |id| records[id as usize].1);
+        for _ in 0..50 {
+            let q = [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)];
+            assert_eq!(rebuilt.best(&q, 1.2), idx.best(&q, 1.2));
+            for len in 1..=4 {
+                assert_eq!(
+                    rebuilt.nearest_of_length(&q, len, 5),
+                    idx.nearest_of_length(&q, len, 5)
+                );
+            }
         }
     }
 
