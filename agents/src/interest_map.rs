@@ -461,16 +461,16 @@ fn split_region(m: &mut SpaceMap, r: usize, window: usize, min_width: f64, n_str
         if region.high[d] - region.low[d] < 2.0 * min_width {
             continue;
         }
-        let mut order: Vec<usize> = (0..n).collect();
-        order.sort_by(|&a, &b| region.points[a].x[d].total_cmp(&region.points[b].x[d]));
+        // (coordinate, interest, index), in the order of a stable sort by coordinate.
+        let mut order: Vec<(f64, f64, usize)> = (region.points.iter().enumerate())
+            .map(|(i, p)| (p.x[d], p.interest, i))
+            .collect();
+        order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.2.cmp(&b.2)));
         let total: f64 = region.points.iter().map(|p| p.interest).sum();
         let mut left = 0.0;
         for k in 1..n {
-            left += region.points[order[k - 1]].interest;
-            let (xa, xb) = (
-                region.points[order[k - 1]].x[d],
-                region.points[order[k]].x[d],
-            );
+            left += order[k - 1].1;
+            let (xa, xb) = (order[k - 1].0, order[k].0);
             if xb <= xa {
                 continue;
             }
@@ -499,7 +499,10 @@ fn split_region(m: &mut SpaceMap, r: usize, window: usize, min_width: f64, n_str
             (d, (region.low[d] + region.high[d]) / 2.0)
         }
     };
-    let old = m.regions[r].clone();
+    let old = std::mem::replace(
+        &mut m.regions[r],
+        Region::new([0.0; MAX_DIMS], [0.0; MAX_DIMS], 0),
+    );
     let mut high_l = old.high;
     high_l[dim] = value;
     let mut low_r = old.low;
