@@ -20,6 +20,10 @@ use rapier3d::parry::query::details::{
 use rapier3d::parry::query::intersection_test;
 use rapier3d::parry::shape::{Capsule, Cuboid, Segment};
 
+/// Metres added to a pose's movement bound before comparing it with its clearance: above the
+/// f32 rounding of the shapes parry tests (a micrometre at a metre from the base).
+const CLEARANCE_MARGIN: f64 = 1e-6;
+
 /// A capsule from the origin of link frame `from` to the origin of frame `to` (indices into the
 /// chain's joints).
 #[derive(Debug, Clone)]
@@ -49,6 +53,9 @@ struct Obstacle {
     pose: Pose,
     cuboid: Cuboid,
     aabb: Aabb,
+    /// Its bounds in f64, for the clearance of a pose.
+    min: [f64; 3],
+    max: [f64; 3],
 }
 
 impl Obstacle {
@@ -69,7 +76,24 @@ impl Obstacle {
             aabb: cuboid.aabb(&pose),
             pose,
             cuboid,
+            min,
+            max,
         }
+    }
+
+    /// A lower bound of the distance from this obstacle to anything within the box
+    /// [lo, hi] (the largest gap between the two along an axis); zero or less if they meet.
+    fn gap(&self, lo: &Vector3<f64>, hi: &Vector3<f64>) -> f64 {
+        let mut g = f64::NEG_INFINITY;
+        for a in 0..3 {
+            let below = self.min[a] - hi[a];
+            let above = lo[a] - self.max[a];
+            let d = if below > above { below } else { above };
+            if d > g {
+                g = d;
+            }
+        }
+        g
     }
 }
 
@@ -116,6 +140,10 @@ pub struct YumiSpec {
 pub struct YumiArm {
     spec: YumiSpec,
     limits: Vec<JointLimits>,
+    /// Per movable joint, how far from its pivot any point the contact tests look at can be
+    /// (the lengths of the links after it, plus a box's own reach): turning the joint by d moves
+    /// no such point more than d times this.
+    reach: Vec<f64>,
     tip: usize,
     table: Obstacle,
     body: Obstacle,
@@ -143,6 +171,32 @@ fn to_vec(v: &Vector3<f64>) -> Vector {
     Vector::new(v.x as f32, v.y as f32, v.z as f32)
 }
 
+/// [`YumiArm::reach`]: for each movable joint, the largest distance from its pivot (its link
+/// frame's origin) to a link origin after it, along the chain (a bound whatever the other
+/// joints), plus the reach of a box carried by that link from the link's origin.
+fn reach(spec: &YumiSpec) -> Vec<f64> {
+    let joints = spec.chain.joints();
+    let mut extra = vec![0.0f64; joints.len()];
+    for b in &spec.boxes {
+        let h = &b.cuboid.half_extents;
+        let half = Vector3::new(h.x as f64, h.y as f64, h.z as f64);
+        extra[b.frame] = extra[b.frame].max(b.offset.norm() + half.norm());
+    }
+    spec.chain
+        .movable_axes()
+        .iter()
+        .map(|&(k, _)| {
+            let mut along = 0.0f64;
+            let mut far = extra[k];
+            for (i, j) in joints.iter().enumerate().skip(k + 1) {
+                along += j.origin.translation.vector.norm();
+                far = far.max(along + extra[i]);
+            }
+            far
+        })
+        .collect()
+}
+
 impl YumiArm {
     pub fn new(spec: YumiSpec) -> Self {
         let t = &spec.table;
@@ -155,6 +209,7 @@ impl YumiArm {
         );
         YumiArm {
             limits: spec.chain.limits(),
+            reach: reach(&spec),
             tip: spec.chain.joints().len() - 1,
             table,
             body,
@@ -195,6 +250,14 @@ impl YumiArm {
     /// Three tests per shape and obstacle, cheapest first: AABBs; the capsule's segment against the
     /// obstacle grown by its radius (a superset of the exact test); then parry's exact test.
     fn first_contact(&self, frames: &[Frame]) -> Option<Contact> {
+        self.contacts::<false>(frames).0
+    }
+
+    /// [`YumiArm::first_contact`], and with `CLEARANCE` a lower bound of how far every shape
+    /// and the tip are from what it could find (0 when something may be near): while no point
+    /// has moved that far, it would find nothing. A shape wholly above the table top and in
+    /// front of the body is that far from all three obstacles; another, its AABB's gap to each.
+    fn contacts<const CLEARANCE: bool>(&self, frames: &[Frame]) -> (Option<Contact>, f64) {
         let id = Pose::IDENTITY;
         // Shapes wholly above the table top and in front of the body meet nothing: most of them,
         // most of the time. Checked in f64 before any parry shape is built.
@@ -203,11 +266,47 @@ impl YumiArm {
         let clear = |lowest: f64, rearmost: f64, against_body: bool| {
             lowest > clear_z && (!against_body || rearmost > body_front)
         };
+        let mut least = f64::INFINITY;
+        // A clear shape's clearance: how far above the table top and the floor, and in front
+        // of the body.
+        let margin = |least: &mut f64, lowest: f64, rearmost: f64, against_body: bool| {
+            let mut m = lowest - clear_z;
+            if against_body && rearmost - body_front < m {
+                m = rearmost - body_front;
+            }
+            if m < *least {
+                *least = m;
+            }
+        };
+        // Another's: its AABB's gap to each obstacle.
+        let gaps = |least: &mut f64, lo: &Vector3<f64>, hi: &Vector3<f64>, against_body: bool| {
+            if *least > 0.0 {
+                for (_, o) in self.obstacles(against_body) {
+                    let g = o.gap(lo, hi);
+                    if g < *least {
+                        *least = g;
+                    }
+                }
+            }
+        };
         for c in &self.spec.capsules {
             let (pa, pb) = (&frames[c.from].pos, &frames[c.to].pos);
             let r = c.radius as f64;
-            if clear(pa.z.min(pb.z) - r, pa.x.min(pb.x) - r, c.against_body) {
+            let (lowest, rearmost) = (pa.z.min(pb.z) - r, pa.x.min(pb.x) - r);
+            if clear(lowest, rearmost, c.against_body) {
+                if CLEARANCE {
+                    margin(&mut least, lowest, rearmost, c.against_body);
+                }
                 continue;
+            }
+            let rv = Vector3::repeat(r);
+            if CLEARANCE {
+                gaps(
+                    &mut least,
+                    &(pa.inf(pb) - rv),
+                    &(pa.sup(pb) + rv),
+                    c.against_body,
+                );
             }
             let a = to_vec(pa);
             let b = to_vec(pb);
@@ -221,10 +320,11 @@ impl YumiArm {
                     && intersection_test(&id, &Capsule::new(a, b, c.radius), &o.pose, &o.cuboid)
                         .map_or(true, |i| i.intersecting)
                 {
-                    return Some(Contact {
+                    let contact = Contact {
                         shape: c.name.clone(),
                         obstacle: name,
-                    });
+                    };
+                    return (Some(contact), 0.0);
                 }
             }
         }
@@ -239,8 +339,20 @@ impl YumiArm {
                 bx.cuboid.half_extents.z as f64,
             );
             let ext = f.rot.abs() * h;
-            if clear(centre.z - ext.z, centre.x - ext.x, bx.against_body) {
+            let (lowest, rearmost) = (centre.z - ext.z, centre.x - ext.x);
+            if clear(lowest, rearmost, bx.against_body) {
+                if CLEARANCE {
+                    margin(&mut least, lowest, rearmost, bx.against_body);
+                }
                 continue;
+            }
+            if CLEARANCE {
+                gaps(
+                    &mut least,
+                    &(centre - ext),
+                    &(centre + ext),
+                    bx.against_body,
+                );
             }
             let aabb = Aabb::new(to_vec(&(centre - ext)), to_vec(&(centre + ext)));
             for (name, o) in self.obstacles(bx.against_body) {
@@ -254,10 +366,11 @@ impl YumiArm {
                         &o.cuboid,
                         &bx.cuboid,
                     ) {
-                        return Some(Contact {
+                        let contact = Contact {
                             shape: bx.name.clone(),
                             obstacle: name,
-                        });
+                        };
+                        return (Some(contact), 0.0);
                     }
                 }
             }
@@ -266,12 +379,23 @@ impl YumiArm {
         let t = &self.spec.table;
         let in_table = tip.z < t.z && tip.z > t.z - t.thickness && t.contains([tip.x, tip.y]);
         if in_table || tip.z < self.spec.floor_z {
-            return Some(Contact {
+            let contact = Contact {
                 shape: "tip".into(),
                 obstacle: if in_table { "table" } else { "floor" },
-            });
+            };
+            return (Some(contact), 0.0);
         }
-        None
+        if CLEARANCE {
+            // The tip meets the table only coming down through its top inside the rectangle
+            // (a crossing, or inside the slab), the floor only below it.
+            let outside = (t.x[0] - tip.x)
+                .max(tip.x - t.x[1])
+                .max(t.y[0] - tip.y)
+                .max(tip.y - t.y[1]);
+            let table = (tip.z - t.z).max(outside);
+            least = least.min(table).min(tip.z - self.spec.floor_z);
+        }
+        (None, least)
     }
 
     /// The tip's position at joint angles `q`.
@@ -295,7 +419,25 @@ impl Embodiment for YumiArm {
         state: &mut [f64],
         primitive: &[f64],
         _rng: &mut dyn RngCore,
+        trace: Option<&mut Trajectory>,
+    ) -> PrimitiveEnd {
+        self.primitive(state, primitive, trace, true)
+    }
+
+    fn as_yumi(&self) -> Option<&YumiArm> {
+        Some(self)
+    }
+}
+
+impl YumiArm {
+    /// [`Embodiment::run_primitive`]; with `skip_clear`, the poses that cannot be near any
+    /// contact are not computed (the same ends, states and traces: the test below).
+    fn primitive(
+        &self,
+        state: &mut [f64],
+        primitive: &[f64],
         mut trace: Option<&mut Trajectory>,
+        skip_clear: bool,
     ) -> PrimitiveEnd {
         let map = &self.spec.params;
         let mut dmps: Vec<Dmp> = state
@@ -314,11 +456,19 @@ impl Embodiment for YumiArm {
         let mut q = state.to_vec();
         let mut prev_q = q.clone();
         let mut sc: Vec<(f64, f64)> = q.iter().map(|a| a.sin_cos()).collect();
+        let mut prev_sc = sc.clone();
         self.spec.chain.link_poses_trig(&q, &sc, &mut frames);
         let mut prev_tip = frames[self.tip].pos;
         let table = &self.spec.table;
+        // The last pose whose frames were computed, and how far its shapes were from any
+        // contact: while the joints have not turned enough since to move a point that far
+        // ([`YumiArm::reach`]), every test below would pass, and the pose is not computed.
+        let mut anchor = q.clone();
+        let mut clearance = self.contacts::<true>(&frames).1;
+        let mut skipped = false;
         for _ in 0..self.spec.dmp.steps() {
             prev_q.copy_from_slice(&q);
+            prev_sc.copy_from_slice(&sc);
             integ.step(&mut dmps);
             for (((d, qj), lim), t) in dmps
                 .iter_mut()
@@ -336,8 +486,25 @@ impl Embodiment for YumiArm {
             if let Some(t) = trace.as_deref_mut() {
                 t.push(q.clone());
             }
+            let moved: f64 = (q.iter().zip(&anchor).zip(&self.reach))
+                .map(|((a, b), r)| (a - b).abs() * r)
+                .sum();
+            // A margin far above the rounding of either side.
+            if skip_clear && moved + CLEARANCE_MARGIN < clearance {
+                skipped = true;
+                continue;
+            }
             self.spec.chain.link_poses_trig(&q, &sc, &mut frames);
             let tip = frames[self.tip].pos;
+            if skipped && tip.z < table.z {
+                // A crossing's point needs the tip of the step before, not computed then.
+                self.spec
+                    .chain
+                    .link_poses_trig(&prev_q, &prev_sc, &mut frames);
+                prev_tip = frames[self.tip].pos;
+                self.spec.chain.link_poses_trig(&q, &sc, &mut frames);
+            }
+            skipped = false;
             if let Some(p) =
                 table.crossing([prev_tip.x, prev_tip.y, prev_tip.z], [tip.x, tip.y, tip.z])
             {
@@ -349,24 +516,68 @@ impl Embodiment for YumiArm {
                 state.copy_from_slice(&prev_q);
                 return PrimitiveEnd::Touch(p);
             }
-            if self.first_contact(&frames).is_some() {
+            let (contact, c) = self.contacts::<true>(&frames);
+            if contact.is_some() {
                 state.copy_from_slice(&q);
                 return PrimitiveEnd::Collision;
             }
+            anchor.copy_from_slice(&q);
+            clearance = c;
             prev_tip = tip;
         }
         state.copy_from_slice(&q);
         PrimitiveEnd::Air
     }
 
-    fn as_yumi(&self) -> Option<&YumiArm> {
-        Some(self)
-    }
-}
-
-impl YumiArm {
     /// Collision of any shape but the tip point (which is touching the table).
     fn first_contact_except_tip(&self, frames: &[Frame]) -> bool {
         matches!(self.first_contact(frames), Some(c) if c.shape != "tip")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::Setup;
+    use rand::Rng;
+    use std::path::Path;
+
+    /// Skipping the poses far from any contact changes nothing: for random primitives, chained
+    /// from random states of both arms, the same end, final state and trajectory, bit for bit,
+    /// as computing every pose.
+    #[test]
+    fn skipping_clear_poses_changes_no_primitive() {
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/setups");
+        for name in ["simulation", "left-arm"] {
+            let setup = Setup::load(&configs.join(format!("{name}.toml"))).unwrap();
+            let arm = setup.world().embodiment().as_yumi().unwrap();
+            let mut rng = crate::seeded_rng(5);
+            let mut state = arm.spec.start.clone();
+            let mut ends = [0usize; 3];
+            for i in 0..1500 {
+                if i % 4 == 0 {
+                    state.clone_from(&arm.spec.start);
+                }
+                let prim: Vec<f64> = (0..2 * state.len())
+                    .map(|_| rng.random_range(-1.0..=1.0))
+                    .collect();
+                let (mut a, mut b) = (state.clone(), state.clone());
+                let (mut ta, mut tb) = (Vec::new(), Vec::new());
+                let ea = arm.primitive(&mut a, &prim, Some(&mut ta), true);
+                let eb = arm.primitive(&mut b, &prim, Some(&mut tb), false);
+                assert_eq!(ea, eb, "{name}, primitive {i}");
+                assert_eq!(a, b, "{name}, primitive {i}");
+                assert_eq!(ta, tb, "{name}, primitive {i}");
+                ends[match ea {
+                    super::PrimitiveEnd::Touch(_) => 0,
+                    super::PrimitiveEnd::Air => 1,
+                    super::PrimitiveEnd::Collision => 2,
+                }] += 1;
+                state = a;
+            }
+            assert!(
+                ends.iter().all(|&n| n > 50),
+                "{name}: every kind of end, {ends:?}"
+            );
+        }
     }
 }
