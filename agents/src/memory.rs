@@ -448,6 +448,11 @@ impl Memory {
         self.actions[r.episode as usize].prefix(r.len as usize)
     }
 
+    /// The parameters of [`Memory::action_of`], borrowed.
+    pub fn action_params_of(&self, r: &Record) -> &[f64] {
+        self.actions[r.episode as usize].prefix_params(r.len as usize)
+    }
+
     /// Number of distinct action outcomes indexed in space `s`.
     pub fn reached(&self, s: Space) -> usize {
         self.action_index[s.index()].len()

@@ -122,11 +122,16 @@ impl Action {
         &self.params
     }
 
+    /// The parameters of the first `n` primitives ([`Action::prefix`]'s, without a copy).
+    pub fn prefix_params(&self, n: usize) -> &[f64] {
+        &self.params[..n.min(self.len()) * self.dim]
+    }
+
     /// The first `n` primitives.
     pub fn prefix(&self, n: usize) -> Action {
         Action {
             dim: self.dim,
-            params: self.params[..n.min(self.len()) * self.dim].to_vec(),
+            params: self.prefix_params(n).to_vec(),
         }
     }
 

@@ -39,11 +39,10 @@ fn regress(
     best: &Action,
 ) -> Option<Action> {
     let memory = x.memory;
-    let actions: Vec<Action> = cands
+    let outputs: Vec<&[f64]> = cands
         .iter()
-        .map(|c| memory.action_of(memory.record(c.id)))
+        .map(|c| memory.action_params_of(memory.record(c.id)))
         .collect();
-    let outputs: Vec<&[f64]> = actions.iter().map(Action::params).collect();
     let predicted = x.regress(space, goal, cands, &outputs, best.params())?;
     let params = predicted
         .into_iter()
