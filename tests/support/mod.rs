@@ -2,8 +2,10 @@
 #![allow(dead_code)] // each test binary uses its own part
 
 pub mod fleet;
+pub mod netns;
 pub mod procs;
 pub mod proxy;
+pub mod relay;
 pub mod viewer;
 
 use std::path::PathBuf;

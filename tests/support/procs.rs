@@ -84,6 +84,22 @@ impl Proc {
         Proc::spawn_program(name, dir, program, args, "", &super::root())
     }
 
+    /// [`Proc::start`] inside the network namespace `ns` (`ip netns exec NS sgim ARGS`: `ip`
+    /// execs sgim, so the process is sgim's own and signals reach it).
+    pub fn start_in_netns(name: &str, dir: &Path, ns: &str, args: &[&str]) -> Proc {
+        let sgim = env!("CARGO_BIN_EXE_sgim");
+        let mut all = vec!["netns", "exec", ns, sgim];
+        all.extend_from_slice(args);
+        Proc::spawn_program(
+            name,
+            dir,
+            Path::new("ip"),
+            &all,
+            "warn,zenoh=error,fleet=info,broker=info",
+            &super::root(),
+        )
+    }
+
     fn spawn(name: &str, dir: &Path, args: &[&str], rust_log: &str, cwd: &Path) -> Proc {
         let sgim = Path::new(env!("CARGO_BIN_EXE_sgim"));
         Proc::spawn_program(name, dir, sgim, args, rust_log, cwd)
