@@ -115,6 +115,7 @@ pub fn ask_polling(
     spin: Duration,
 ) -> Result<Message, FleetError> {
     let frame = wire::encode(m)?;
+    let start = Instant::now();
     let replies = session
         .get(key)
         .payload(frame)
@@ -123,7 +124,7 @@ pub fn ask_polling(
         .timeout(timeout)
         .wait()
         .map_err(|e| FleetError::zenoh(format!("get {key}"), e))?;
-    first_reply(key, replies, timeout, spin)
+    first_reply(key, replies, start, timeout, spin)
 }
 
 /// [`ask_polling`] through a querier declared once (what a learner asks many times: it saves the
@@ -136,12 +137,13 @@ pub fn ask_querier(
 ) -> Result<Message, FleetError> {
     let key = querier.key_expr().as_str();
     let frame = wire::encode(m)?;
+    let start = Instant::now();
     let replies = querier
         .get()
         .payload(frame)
         .wait()
         .map_err(|e| FleetError::zenoh(format!("get {key}"), e))?;
-    first_reply(key, replies, timeout, spin)
+    first_reply(key, replies, start, timeout, spin)
 }
 
 /// A querier on `key` with the timeout of its every get.
@@ -162,20 +164,26 @@ pub fn querier(
 /// The first reply of `replies`, polled for during `spin` before the thread sleeps on it: a
 /// thread that sleeps on each answer leaves its core idle, a virtual machine's host hands the
 /// core to others, and the learner comes back to cold caches (measured: docs/fleet.md,
-/// "Latency").
+/// "Latency"). The wait ends at `start` + `timeout` whatever zenoh does: its own query timeout
+/// is a task of its runtime, and the learner's bound on its wait should not depend on when
+/// that task runs (tests/multihost.rs checks the bound across delayed and lossy links).
 fn first_reply(
     key: &str,
     replies: zenoh::handlers::FifoChannelHandler<zenoh::query::Reply>,
+    start: Instant,
     timeout: Duration,
     spin: Duration,
 ) -> Result<Message, FleetError> {
     // Polled first (yielding the core to whatever else is runnable on it), then waited for.
-    let start = Instant::now();
     let got = loop {
         match replies.try_recv() {
             Ok(Some(r)) => break Ok(r),
             Ok(None) if start.elapsed() < spin => std::thread::yield_now(),
-            Ok(None) => break replies.recv(),
+            Ok(None) => {
+                break replies
+                    .recv_deadline(start + timeout)
+                    .and_then(|r| r.ok_or_else(|| "the deadline passed".into()))
+            }
             Err(e) => break Err(e),
         }
     };
