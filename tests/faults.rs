@@ -12,40 +12,6 @@ use support::proxy::Proxy;
 use support::Scratch;
 use zenoh::Wait;
 
-/// The agent's records all reached the broker's disk: its summary's procedures, the records it
-/// had acknowledged, and the broker's dataset (read back from its file) agree.
-fn no_record_lost(dir: &Scratch) {
-    let agent = json(&dir.0.join("right/summary.json"));
-    eprintln!("agent: {}", agent["fleet"]);
-    let procedures = agent["procedures"].as_u64().unwrap();
-    assert!(procedures > 0);
-    assert_eq!(
-        agent["fleet"]["acknowledged_records"].as_u64().unwrap(),
-        procedures,
-        "{}",
-        agent["fleet"]
-    );
-    let (_, _, _, stored) =
-        broker::store::read_dataset(&dir.0.join("broker/datasets/right.mcap")).unwrap();
-    assert_eq!(stored.len() as u64, procedures);
-    assert!(stored.iter().enumerate().all(|(i, r)| r.seq == i as u64));
-}
-
-/// The iterations of the run in `dir` at which a teacher's demonstration was imitated (an
-/// episode whose strategy is a teacher's: one that got no answer counts as autonomous action,
-/// choices.csv's `unanswered` naming the teacher).
-fn answered_iterations(dir: &Scratch) -> Vec<usize> {
-    let text = std::fs::read_to_string(dir.0.join("right/choices.csv")).unwrap();
-    text.lines()
-        .skip(1)
-        .filter_map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            let teacher = !f[4].starts_with("autonomous_");
-            teacher.then(|| f[2].parse().unwrap())
-        })
-        .collect()
-}
-
 /// How long past the agent's demonstration timeout (200 ms) a request may take before the test
 /// calls it hung: scheduling on a loaded 2-core machine, not the protocol.
 const SLACK: Duration = Duration::from_millis(400);
@@ -72,7 +38,7 @@ fn the_broker_killed_and_restarted_loses_no_record() {
     wait_iterations(&mut a, at_restart + 4000);
     assert!(a.terminate(READY), "agent:\n{}", a.log_text());
     assert!(b.terminate(READY), "broker:\n{}", b.log_text());
-    no_record_lost(&dir);
+    no_record_lost(&dir, "right");
     let agent = json(&dir.0.join("right/summary.json"));
     let req = &agent["fleet"]["requests"];
     assert!(req["failed"].as_u64().unwrap() > 0, "{req}");
@@ -115,12 +81,12 @@ fn a_cut_link_is_restored_and_loses_no_record() {
     wait_iterations(&mut a, back + 3000);
     assert!(a.terminate(READY), "agent:\n{}", a.log_text());
     assert!(b.terminate(READY), "broker:\n{}", b.log_text());
-    no_record_lost(&dir);
+    no_record_lost(&dir, "right");
     let agent = json(&dir.0.join("right/summary.json"));
     assert!(agent["fleet"]["requests"]["failed"].as_u64().unwrap() > 0);
     // The logged iterations lag the run by up to 1,000 (the agent logs every 1,000): these
     // windows lie surely within the cut, and surely after the restore.
-    let answered = answered_iterations(&dir);
+    let answered = answered_iterations(&dir, "right");
     let during = answered
         .iter()
         .filter(|&&i| i >= at_cut + 1000 && i < at_restore)
@@ -212,5 +178,5 @@ fn a_teacher_gone_with_requests_pending_hangs_no_request() {
         broker["timeouts"].as_u64().unwrap() > 0,
         "the held requests were the broker's timeouts: {broker}"
     );
-    no_record_lost(&dir);
+    no_record_lost(&dir, "right");
 }

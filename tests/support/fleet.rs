@@ -83,6 +83,44 @@ pub fn wait_iterations(p: &mut Proc, n: usize) {
 pub const PATIENT_BROKER: [&str; 2] = ["--forward-timeout-ms", "15000"];
 pub const PATIENT_AGENT: [&str; 2] = ["--demo-timeout-ms", "20000"];
 
+/// Learner `learner`'s records all reached the broker's disk: its summary's procedures, the records it
+/// had acknowledged, and the broker's dataset (read back from its file) agree.
+pub fn no_record_lost(dir: &Scratch, learner: &str) {
+    let agent = json(&dir.0.join(learner).join("summary.json"));
+    eprintln!("agent: {}", agent["fleet"]);
+    let procedures = agent["procedures"].as_u64().unwrap();
+    assert!(procedures > 0);
+    assert_eq!(
+        agent["fleet"]["acknowledged_records"].as_u64().unwrap(),
+        procedures,
+        "{}",
+        agent["fleet"]
+    );
+    let (_, _, _, stored) = broker::store::read_dataset(
+        &dir.0
+            .join("broker/datasets")
+            .join(format!("{learner}.mcap")),
+    )
+    .unwrap();
+    assert_eq!(stored.len() as u64, procedures);
+    assert!(stored.iter().enumerate().all(|(i, r)| r.seq == i as u64));
+}
+
+/// The iterations of learner `learner`'s run in `dir` at which a teacher's demonstration was imitated (an
+/// episode whose strategy is a teacher's: one that got no answer counts as autonomous action,
+/// choices.csv's `unanswered` naming the teacher).
+pub fn answered_iterations(dir: &Scratch, learner: &str) -> Vec<usize> {
+    let text = std::fs::read_to_string(dir.0.join(learner).join("choices.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let teacher = !f[4].starts_with("autonomous_");
+            teacher.then(|| f[2].parse().unwrap())
+        })
+        .collect()
+}
+
 pub fn broker(dir: &Scratch, ep: &str) -> Proc {
     broker_with(dir, ep, &[])
 }
