@@ -1,6 +1,7 @@
 //! What the CLI tests share: running `sgim`, checking refusals, scratch folders.
 #![allow(dead_code)] // each test binary uses its own part
 
+pub mod egm;
 pub mod fleet;
 pub mod netns;
 pub mod procs;
