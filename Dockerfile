@@ -8,8 +8,8 @@ WORKDIR /src
 
 # 1. The dependencies: the workspace's manifests, its lock file and the patched crates (vendor/,
 #    through [patch.crates-io]), with stub sources (an empty lib.rs per crate, a main for the
-#    `sgim` binary, a main per declared bench), built as the real build does. This layer changes
-#    only when a manifest, Cargo.lock or vendor/ does.
+#    `sgim` binary, a main per declared bench, the root package's too), built as the real build
+#    does. This layer changes only when a manifest, Cargo.lock or vendor/ does.
 COPY Cargo.toml Cargo.lock ./
 COPY common/Cargo.toml common/
 COPY agents/Cargo.toml agents/
@@ -28,13 +28,16 @@ RUN set -eu; \
         mkdir -p "$d/benches"; echo 'fn main() {}' > "$d/benches/$b.rs"; \
       done; \
     done; \
-    mkdir -p src; echo 'fn main() {}' > src/main.rs
+    mkdir -p src; echo 'fn main() {}' > src/main.rs; \
+    for b in $(sed -n '/^\[\[bench\]\]/,/^name/ s/^name *= *"\([^"]*\)".*/\1/p' Cargo.toml); do \
+      mkdir -p benches; echo 'fn main() {}' > "benches/$b.rs"; \
+    done
 RUN cargo build --release --locked --bin sgim
 
 # 2. The project's crates. The stubs go first (no stub may outlive its real file), and the real
 #    sources are touched: COPY keeps the files' times, older than the stubs' build, and cargo
 #    would otherwise take the stubs' artefacts for up to date.
-RUN rm -rf src */src */benches
+RUN rm -rf src benches */src */benches
 COPY . .
 RUN find . -name '*.rs' -not -path './target/*' -not -path './vendor/*' -exec touch {} + \
     && cargo build --release --locked --bin sgim
