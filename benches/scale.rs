@@ -86,6 +86,10 @@ struct Args {
     /// apart from the fleet's traffic (0: not measured).
     #[arg(long, default_value_t = 100_000)]
     fill_records: usize,
+    /// The fill's batches, records (an agent's batch holds one publishing period's records;
+    /// the publisher sends at most 1,000 a frame).
+    #[arg(long, default_value_t = 1000)]
+    fill_batch: usize,
     /// Keeps each N's broker folder (datasets, summary.json) and logs under this folder;
     /// otherwise they go to a temporary folder, removed at the end.
     #[arg(long)]
@@ -385,6 +389,9 @@ struct Seen {
     max_late: Duration,
     made: usize,
     acked: usize,
+    /// Resends before the end, and in all (at the end every agent finishes at once: more
+    /// batches wait for their fsync together than at any moment of the run).
+    resends_in_run: usize,
     resends: usize,
 }
 
@@ -449,6 +456,16 @@ impl Agent {
     ) -> Seen {
         let mut seen = Seen::default();
         let every = a.publish_every.max(1);
+        // As if it had been learning before: the records of the episodes since its last
+        // publish (`publish_phase` of them) are waiting for its first, so that every publish
+        // carries `every` episodes' records from the first on (the stored rate is the steady
+        // one without a warm-up of `every` periods).
+        let l = trace.episodes.len();
+        for k in (1..=self.publish_phase).rev() {
+            let before = &trace.episodes[(self.offset + l * every - k) % l];
+            self.records
+                .extend_from_slice(&trace.records[before.records.clone()]);
+        }
         for e in 0.. {
             let due = clock.start + phase + clock.period * e as u32;
             if due >= clock.window.1 {
@@ -488,6 +505,7 @@ impl Agent {
         }
         // Its last records wait until the bench has sampled the window's end: they are stored
         // after it.
+        seen.resends_in_run = self.publisher.lock().unwrap().resends();
         window_sampled.wait();
         // Finished in short turns, so that the bench's sampling of the acknowledgements (which
         // locks the publisher) is never held up for long.
@@ -531,13 +549,14 @@ struct Row {
     rss_idle: f64,
     rss_connected: f64,
     rss_end: f64,
-    /// Resident bytes per record stored in the window (the growth over it).
-    bytes_per_record: f64,
+    /// The broker's resident memory's growth over the window, bytes.
+    rss_growth: f64,
     disk_per_record: f64,
     stored: usize,
     late: u64,
     max_late_ms: f64,
     resends: usize,
+    resends_in_run: usize,
     /// Failed requests by why, over the whole run (warm-up and end included).
     failures: std::collections::BTreeMap<String, u64>,
 }
@@ -701,11 +720,7 @@ fn measure(n: usize, setup: &Setup, trace: &Trace, a: &Args, scratch: &Path) -> 
         rss_idle,
         rss_connected,
         rss_end: s1.5,
-        bytes_per_record: if window_records > 0 {
-            (s1.5 - s0.5) / window_records as f64
-        } else {
-            f64::NAN
-        },
+        rss_growth: s1.5 - s0.5,
         disk_per_record: disk as f64 / stored.max(1) as f64,
         stored,
         late: seen.iter().map(|s| s.late).sum(),
@@ -714,6 +729,7 @@ fn measure(n: usize, setup: &Setup, trace: &Trace, a: &Args, scratch: &Path) -> 
             .map(|s| s.max_late.as_secs_f64() * 1e3)
             .fold(0.0, f64::max),
         resends: seen.iter().map(|s| s.resends).sum(),
+        resends_in_run: seen.iter().map(|s| s.resends_in_run).sum(),
         failures,
     }
 }
@@ -750,11 +766,16 @@ fn fill(setup: &Setup, trace: &Trace, a: &Args, scratch: &Path) {
         DatasetPublisher::new(&session, "fill", &setup.name, "the scale bench's fill").unwrap();
     let (rss0, cpu0) = (rss_bytes(&bpid), cpu_seconds(&bpid));
     let t = Instant::now();
+    let batch = a.fill_batch.max(1);
+    for end in (batch..records.len()).step_by(batch) {
+        p.publish(&records[..end]).unwrap();
+    }
     let acked = p
         .finish(&records, Duration::from_secs_f64(a.finish_s))
         .unwrap();
     let s = t.elapsed().as_secs_f64();
     let (rss1, cpu1) = (rss_bytes(&bpid), cpu_seconds(&bpid));
+    let resends = p.resends();
     drop(p);
     drop(session);
     assert!(
@@ -770,12 +791,13 @@ fn fill(setup: &Setup, trace: &Trace, a: &Args, scratch: &Path) {
         .unwrap_or(0);
     println!(
         "fill: {acked} of {} records stored in {s:.2} s ({:.0} records/s, batches of {}, each \
-         fsynced; broker CPU {:.2} s); broker resident {:.1} -> {:.1} MB: {:.0} bytes per \
+         fsynced; broker CPU {:.2} s; {} resends); broker resident {:.1} -> {:.1} MB: {:.0} bytes per \
          record; on disk {:.0} bytes per record",
         records.len(),
         acked as f64 / s,
-        fleet::dataset::PUBLISH_BATCH,
+        batch.min(fleet::dataset::PUBLISH_BATCH),
         cpu1 - cpu0,
+        resends,
         rss0 / 1e6,
         rss1 / 1e6,
         (rss1 - rss0) / acked.max(1) as f64,
@@ -828,7 +850,8 @@ fn main() {
             "N {}: {:.0} requests/s (p50 {:.0} us, p99 {:.0} us, max {:.0} us, {} failed), \
              {:.0} records/s stored; broker {:.1} % of a core, {:.1} MB resident ({:.1} idle, \
              {:.1} with the agents connected); teacher {:.1} %, agents {:.1} %, machine {:.0} % \
-             busy; {} late episodes (max {:.0} ms late), {} resends; connected in {:.1} s; \
+             busy; {} late episodes (max {:.0} ms late), {} resends during the run and {} at \
+             the end; broker resident +{:.1} MB over the window; connected in {:.1} s; \
              failures {:?}",
             r.n,
             r.requests_per_s,
@@ -846,7 +869,9 @@ fn main() {
             r.machine_busy * 100.0,
             r.late,
             r.max_late_ms,
-            r.resends,
+            r.resends_in_run,
+            r.resends - r.resends_in_run,
+            r.rss_growth / 1e6,
             r.connect_s,
             r.failures
         );
@@ -855,14 +880,14 @@ fn main() {
     println!();
     println!(
         "| N | requests/s | p50 us | p99 us | max us | failed | records/s stored | broker CPU % \
-         of a core | broker RSS MB (idle / connected / end) | RSS per agent kB | RSS per record \
-         B | disk per record B | teacher CPU % | machine busy % | late episodes |"
+         of a core | broker RSS MB (idle / connected / end) | RSS per agent kB | disk per record B \
+         | teacher CPU % | agents' CPU % | machine busy % | late episodes |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
         println!(
             "| {} | {:.0} | {:.0} | {:.0} | {:.0} | {} | {:.0} | {:.1} | {:.1} / {:.1} / {:.1} | \
-             {:.0} | {:.0} | {:.0} | {:.1} | {:.0} | {} |",
+             {:.0} | {:.0} | {:.1} | {:.1} | {:.0} | {} |",
             r.n,
             r.requests_per_s,
             r.p50_us,
@@ -875,9 +900,9 @@ fn main() {
             r.rss_connected / 1e6,
             r.rss_end / 1e6,
             (r.rss_connected - r.rss_idle) / r.n as f64 / 1e3,
-            r.bytes_per_record,
             r.disk_per_record,
             r.teacher_cpu * 100.0,
+            r.agents_cpu * 100.0,
             r.machine_busy * 100.0,
             r.late
         );
