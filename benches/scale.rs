@@ -33,6 +33,7 @@ use fleet::Endpoints;
 use runner::{Run, RunContext, RunSpec};
 use std::io::{BufRead, BufReader};
 use std::ops::Range;
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -56,7 +57,7 @@ struct Args {
     #[arg(long, default_value_t = 20.0)]
     seconds: f64,
     /// Each agent publishes its new records every this many episodes (`sgim agent
-    /// --publish-every`).
+    /// --publish-every`); 0: only at the end (the dataset store out of the run).
     #[arg(long, default_value_t = 100)]
     publish_every: usize,
     /// The setup the agents learn in and the teacher process serves.
@@ -97,6 +98,13 @@ struct Args {
     /// Passed by `cargo bench`; ignored.
     #[arg(long, hide = true)]
     bench: bool,
+}
+
+impl Args {
+    /// Episodes an agent does in a run (warm-up and window).
+    fn run_episodes(&self) -> usize {
+        ((self.warmup_s + self.seconds) * 1e3 / self.period_ms.max(1) as f64).ceil() as usize + 1
+    }
 }
 
 fn root() -> PathBuf {
@@ -237,7 +245,18 @@ struct Proc {
 impl Proc {
     /// Starts `sgim ARGS`, stderr into `log`, and waits for its `{"ready": ...}` line.
     fn start(name: &str, args: &[&str], log: &Path) -> Proc {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_sgim"))
+        let mut command = Command::new(env!("CARGO_BIN_EXE_sgim"));
+        // SAFETY: prctl(2) only, between fork and exec: if the bench dies (killed, out of
+        // memory) its processes get SIGTERM instead of serving on as orphans.
+        unsafe {
+            command.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        let mut child = command
             .args(args)
             .current_dir(root())
             .env("RUST_LOG", "warn,zenoh=error")
@@ -440,7 +459,9 @@ impl Agent {
             publisher: Arc::new(Mutex::new(publisher)),
             records: Vec::new(),
             offset: i * trace.episodes.len() / n,
-            publish_phase: i * a.publish_every.max(1) / n,
+            // Below the run's episodes: a publishing period longer than the run is no reason
+            // to hold more records than the run makes.
+            publish_phase: i * a.publish_every.min(a.run_episodes()) / n,
         }
     }
 
@@ -455,14 +476,18 @@ impl Agent {
         a: &Args,
     ) -> Seen {
         let mut seen = Seen::default();
-        let every = a.publish_every.max(1);
+        // 0: records only at the end (the store out of the run).
+        let every = match a.publish_every {
+            0 => usize::MAX,
+            e => e,
+        };
         // As if it had been learning before: the records of the episodes since its last
         // publish (`publish_phase` of them) are waiting for its first, so that every publish
         // carries `every` episodes' records from the first on (the stored rate is the steady
         // one without a warm-up of `every` periods).
         let l = trace.episodes.len();
         for k in (1..=self.publish_phase).rev() {
-            let before = &trace.episodes[(self.offset + l * every - k) % l];
+            let before = &trace.episodes[(self.offset + l - k % l) % l];
             self.records
                 .extend_from_slice(&trace.records[before.records.clone()]);
         }
