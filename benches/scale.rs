@@ -516,7 +516,7 @@ impl Agent {
             }
             self.records
                 .extend_from_slice(&trace.records[step.records.clone()]);
-            if (e + self.publish_phase + 1) % every == 0 {
+            if (e + self.publish_phase + 1).is_multiple_of(every) {
                 let mut p = self.publisher.lock().unwrap();
                 if let Err(err) = p.publish(&self.records) {
                     eprintln!("{}: publishing: {err}", self.name);
