@@ -6,7 +6,10 @@
 //! records stored per second (acknowledged by the broker, which acknowledges only what it has
 //! fsynced), and the broker's memory and disk per stored record.
 //!
-//! `cargo bench --bench scale -- --agents 10,50,100,200 --period-ms 100`
+//! `cargo bench --bench scale -- --agents 10,50,100,200 --period-ms 100` (about 3 minutes;
+//! docs/fleet.md, "Scaling out", has the figures). `--publish-every 0` keeps the records until
+//! the end (the store out of the run, to tell its cost from the requests'); `--fill-records`
+//! sizes the separate measure of memory and disk per record.
 //!
 //! What an agent is here. 200 learner processes do not fit on 2 cores, and what the broker sees
 //! of a learner is only its traffic; so each agent is a paced client that sends exactly what a
@@ -142,13 +145,16 @@ struct Trace {
     teachers: Vec<TeacherInfo>,
 }
 
+/// A demonstration the traced learner asked: (its episode, the teacher's index, space, goal).
+type Asked = (usize, usize, Space, Vec<f64>);
+
 /// A teacher of the traced run that notes every demonstration asked of it, with the iteration.
 struct Noting {
     inner: Arc<dyn Teacher>,
     index: usize,
     /// Iterations done so far (the hook's count): the request belongs to the next one.
     done: Arc<AtomicUsize>,
-    asked: Arc<Mutex<Vec<(usize, usize, Space, Vec<f64>)>>>,
+    asked: Arc<Mutex<Vec<Asked>>>,
 }
 
 impl Teacher for Noting {
@@ -422,8 +428,9 @@ impl Agent {
             ..Default::default()
         };
         let client = root().join("configs/zenoh/client.json5");
-        let session = fleet::session::open(&client, &endpoints).unwrap();
-        let requests = fleet::session::open_low_latency(&client, &endpoints).unwrap();
+        let fail = |e| panic!("agent {i} of {n}: its sessions: {e}");
+        let session = fleet::session::open(&client, &endpoints).unwrap_or_else(fail);
+        let requests = fleet::session::open_low_latency(&client, &endpoints).unwrap_or_else(fail);
         let stats = Arc::new(RequestStats::default());
         let timeouts = Timeouts {
             demo: Duration::from_millis(a.demo_timeout_ms),
@@ -459,9 +466,7 @@ impl Agent {
             publisher: Arc::new(Mutex::new(publisher)),
             records: Vec::new(),
             offset: i * trace.episodes.len() / n,
-            // Below the run's episodes: a publishing period longer than the run is no reason
-            // to hold more records than the run makes.
-            publish_phase: i * a.publish_every.min(a.run_episodes()) / n,
+            publish_phase: i * a.publish_every / n,
         }
     }
 
@@ -486,7 +491,16 @@ impl Agent {
         // carries `every` episodes' records from the first on (the stored rate is the steady
         // one without a warm-up of `every` periods).
         let l = trace.episodes.len();
-        for k in (1..=self.publish_phase).rev() {
+        // Not when its first publish falls after the run (a publishing period longer than the
+        // run): those records would only be held, and a period of millions, held, is out of
+        // memory.
+        let first_publish = every.saturating_sub(self.publish_phase + 1);
+        let held = if first_publish < a.run_episodes() {
+            self.publish_phase
+        } else {
+            0
+        };
+        for k in (1..=held).rev() {
             let before = &trace.episodes[(self.offset + l - k % l) % l];
             self.records
                 .extend_from_slice(&trace.records[before.records.clone()]);
@@ -561,6 +575,7 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 struct Row {
     n: usize,
     connect_s: f64,
+    episodes_per_s: f64,
     requests_per_s: f64,
     failed: u64,
     p50_us: f64,
@@ -732,6 +747,7 @@ fn measure(n: usize, setup: &Setup, trace: &Trace, a: &Args, scratch: &Path) -> 
     Row {
         n,
         connect_s,
+        episodes_per_s: seen.iter().map(|s| s.episodes).sum::<u64>() as f64 / wall,
         requests_per_s: lat.len() as f64 / wall,
         failed: seen.iter().map(|s| s.failed).sum(),
         p50_us: percentile(&lat, 0.5),
@@ -872,13 +888,14 @@ fn main() {
     for &n in &a.agents {
         let r = measure(n.max(1), &setup, &trace, &a, &scratch);
         println!(
-            "N {}: {:.0} requests/s (p50 {:.0} us, p99 {:.0} us, max {:.0} us, {} failed), \
+            "N {}: {:.0} episodes/s, {:.0} requests/s (p50 {:.0} us, p99 {:.0} us, max {:.0} us, {} failed), \
              {:.0} records/s stored; broker {:.1} % of a core, {:.1} MB resident ({:.1} idle, \
              {:.1} with the agents connected); teacher {:.1} %, agents {:.1} %, machine {:.0} % \
              busy; {} late episodes (max {:.0} ms late), {} resends during the run and {} at \
              the end; broker resident +{:.1} MB over the window; connected in {:.1} s; \
              failures {:?}",
             r.n,
+            r.episodes_per_s,
             r.requests_per_s,
             r.p50_us,
             r.p99_us,
