@@ -615,8 +615,9 @@ fn faults_on_the_links_keep_the_learners_learning() {
 }
 
 /// The broker's host cut for [`PARTITION`] and restored: the learner goes on alone, then asks
-/// its teachers again. Ignored: it passed in six runs (teachers answering 1 to 5.4 s after the
-/// host's return), but once, in a run of the whole suite, no request of the learner was
+/// its teachers again. Ignored: it passed in 15 runs (teachers answering 1 to 5.4 s after the
+/// host's return; alone, after a partition, and beside a busy loop on both cores), but once, in
+/// a run of the whole suite, no request of the learner was
 /// answered in the 60 s after, although the broker had every teacher back within 3 s and the
 /// learner's records were stored again (docs/fleet.md, "Across a network"). Until that is
 /// understood, run it with `cargo test --test multihost -- --ignored`.
