@@ -421,8 +421,12 @@ fn across_hosts_a_learner_is_sgim_run_and_the_left_arm_transfers() {
     no_record_lost(&f.dir, "physical");
 }
 
-/// How long a learner is partitioned, and the broker's host cut, before the link heals.
+/// How long a learner is partitioned, and the broker's host cut, before the link heals: as long
+/// as zenoh's lease, so that the links are closed and the sessions made again.
 const PARTITION: Duration = Duration::from_secs(10);
+/// The short cut of the broker's host that the suite runs (the long one is ignored): within
+/// zenoh's lease, so the sessions outlive it and only the requests of the cut fail.
+const SHORT_CUT: Duration = Duration::from_secs(3);
 /// The rate limit's case: tc tbf on both ends of the learner's link.
 const RATE: &str = "1mbit";
 const RATE_BURST: &str = "16kb";
@@ -467,11 +471,11 @@ fn long_spec(name: &str) -> AgentSpec<'_> {
 }
 
 /// A long right-arm agent through a fault: `fault(true)` after 2,000 iterations, `fault(false)`
-/// [`PARTITION`] later, then 2,000 iterations after a teacher answers again. Asserts that it
+/// `hold` later, then 2,000 iterations after a teacher answers again. Asserts that it
 /// went on alone through the fault (a run of unanswered requests, each an episode of autonomous
 /// exploration instead), asked its teachers again after, no request hung and every record
 /// reached the broker once.
-fn through_a_fault(f: &Fleet, name: &str, fault: impl Fn(bool)) {
+fn through_a_fault(f: &Fleet, name: &str, hold: Duration, fault: impl Fn(bool)) {
     let late = Lateness::start();
     let mut a = f.agent("right", SIMULATION, &long_spec(name));
     wait_iterations(&mut a, 2000);
@@ -479,7 +483,7 @@ fn through_a_fault(f: &Fleet, name: &str, fault: impl Fn(bool)) {
     let at_cut = Instant::now();
     let said = |a: &Proc| a.log_text().matches("answers again").count();
     let before = said(&a);
-    std::thread::sleep(PARTITION);
+    std::thread::sleep(hold);
     fault(false);
     let t = Instant::now();
     while said(&a) == before {
@@ -506,9 +510,9 @@ fn through_a_fault(f: &Fleet, name: &str, fault: impl Fn(bool)) {
     let (run, span) = longest_unanswered(&f.dir, name);
     eprintln!("{name}: {run} requests in a row unanswered, over {span} iterations");
     // Each request through the fault fails within its timeout and the learner asks again within
-    // a few iterations: the fault holds half of PARTITION / timeout requests at the least (most
+    // a few iterations: the fault holds half of hold / timeout requests at the least (most
     // fail at once, once zenoh has closed the link).
-    let expected = (PARTITION.as_millis() / demo_timeout().as_millis() / 2) as usize;
+    let expected = (hold.as_millis() / demo_timeout().as_millis() / 2) as usize;
     assert!(
         run >= expected,
         "{name}: {run} requests in a row unanswered, {expected} expected through the fault"
@@ -523,8 +527,8 @@ fn through_a_fault(f: &Fleet, name: &str, fault: impl Fn(bool)) {
 /// Delay, loss and a rate limit on the learner's and the teachers' links, each with a fresh
 /// agent at the default timeouts: its requests' round trips and iterations per second (the
 /// table of docs/fleet.md); then a learner partitioned and healed (the broker's host cut is
-/// [`the_broker_host_cut_and_restored`]). Through every fault the learner keeps learning, no request waits past its
-/// timeout and [`SLACK`], and every record reaches the broker's disk once.
+/// [`the_broker_host_cut_for_seconds`]). Through every fault the learner keeps learning, no
+/// request waits past its timeout and [`SLACK`], and every record reaches the broker's disk once.
 #[test]
 fn faults_on_the_links_keep_the_learners_learning() {
     let _alone = support::one_at_a_time();
@@ -611,32 +615,38 @@ fn faults_on_the_links_keep_the_learners_learning() {
         rows.join("\n")
     );
 
-    through_a_fault(&f, "right-partition", |cut| f.cut("right", cut));
+    through_a_fault(&f, "right-partition", PARTITION, |cut| f.cut("right", cut));
 }
 
-/// The broker's host cut for [`PARTITION`] and restored: the learner goes on alone, then asks
-/// its teachers again. Ignored: it passed in 15 runs (teachers answering 1 to 5.4 s after the
-/// host's return; alone, after a partition, and beside a busy loop on both cores), but once, in
-/// a run of the whole suite, no request of the learner was
-/// answered in the 60 s after, although the broker had every teacher back within 3 s and the
-/// learner's records were stored again (docs/fleet.md, "Across a network"). Until that is
-/// understood, run it with `cargo test --test multihost -- --ignored`.
-#[test]
-#[ignore = "seen once: no teacher answered within 60 s of the broker's return (docs/fleet.md)"]
-fn the_broker_host_cut_and_restored() {
+/// The broker's host cut for `hold` and restored, on a fleet of its own behind 1 ms links: the
+/// learner goes on alone, then asks its teachers again.
+fn broker_cut(name: &str, hold: Duration) {
     let _alone = support::one_at_a_time();
-    let Some(f) = Fleet::start(
-        "multihost-brokercut",
-        &["right"],
-        &[],
-        &[SIMULATION],
-        Delay::default(),
-    ) else {
+    let Some(f) = Fleet::start(name, &["right"], &[], &[SIMULATION], Delay::default()) else {
         return;
     };
     f.delay(Delay {
         round_trip: Duration::from_millis(1),
         jitter: Duration::from_micros(200),
     });
-    through_a_fault(&f, "right-brokercut", |cut| f.cut("broker", cut));
+    through_a_fault(&f, "right-brokercut", hold, |cut| f.cut("broker", cut));
+}
+
+/// The broker's host cut for [`SHORT_CUT`], within zenoh's lease: the short version of
+/// [`the_broker_host_cut_and_restored`] that the suite runs.
+#[test]
+fn the_broker_host_cut_for_seconds() {
+    broker_cut("multihost-shortcut", SHORT_CUT);
+}
+
+/// The broker's host cut for [`PARTITION`], past zenoh's lease, and restored. Ignored: it passed
+/// in 15 runs (teachers answering 1 to 5.4 s after the host's return; alone, after a partition,
+/// and beside a busy loop on both cores), but once, in a run of the whole suite, no request of
+/// the learner was answered in the 60 s after, although the broker had every teacher back within
+/// 3 s and the learner's records were stored again (docs/fleet.md, "Across a network"). Until
+/// that is understood, run it with `cargo test --test multihost -- --ignored`.
+#[test]
+#[ignore = "seen once: no teacher answered within 60 s of the broker's return (docs/fleet.md)"]
+fn the_broker_host_cut_and_restored() {
+    broker_cut("multihost-brokercut", PARTITION);
 }
