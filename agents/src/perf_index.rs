@@ -45,26 +45,50 @@ impl PerfIndex {
     /// Rebuilds the per-length trees of a restored index (a checkpoint keeps only `all`), in the
     /// points' insertion order, so that every tree is the one the saved run had.
     pub fn rebuild(all: OutcomeIndex, len_of: impl Fn(u32) -> usize) -> Self {
-        let mut idx = PerfIndex::new(all.dims());
-        for (point, item) in all.entries() {
-            idx.insert(point, item, len_of(item));
+        let (mut by_length, mut one_length) = (Vec::new(), None);
+        for (so_far, (point, item)) in all.entries().enumerate() {
+            let len = len_of(item);
+            Self::index_length(
+                &mut by_length,
+                &mut one_length,
+                &all,
+                so_far,
+                point,
+                item,
+                len,
+            );
         }
-        idx
+        PerfIndex {
+            all,
+            by_length,
+            one_length,
+        }
     }
 
     /// Adds a record of length `len` at `point` (normalised coordinates).
     pub fn insert(&mut self, point: &[f64], item: u32, len: usize) {
-        self.index_length(point, item, len);
+        let so_far = self.all.len();
+        let (by_length, one_length) = (&mut self.by_length, &mut self.one_length);
+        Self::index_length(by_length, one_length, &self.all, so_far, point, item, len);
         self.all.insert(point, item);
     }
 
-    /// The per-length part of an insertion, before `all` has the point.
-    fn index_length(&mut self, point: &[f64], item: u32, len: usize) {
+    /// The per-length part of an insertion, the records before it being the first `so_far` of
+    /// `all`.
+    fn index_length(
+        by_length: &mut Vec<OutcomeIndex>,
+        one_length: &mut Option<usize>,
+        all: &OutcomeIndex,
+        so_far: usize,
+        point: &[f64],
+        item: u32,
+        len: usize,
+    ) {
         let len = len.max(1);
-        let dims = self.all.dims();
-        match self.one_length {
-            None if self.by_length.is_empty() => {
-                self.one_length = Some(len);
+        let dims = all.dims();
+        match *one_length {
+            None if by_length.is_empty() => {
+                *one_length = Some(len);
                 return;
             }
             Some(n) if n == len => return,
@@ -72,15 +96,15 @@ impl PerfIndex {
                 // A second length: length n's index is made now, from the records so far,
                 // inserted in their order as it would have been all along.
                 let mut first = OutcomeIndex::new(dims);
-                for (p, i) in self.all.entries() {
+                for (p, i) in all.entries().take(so_far) {
                     first.insert(p, i);
                 }
-                *Self::length_index(&mut self.by_length, dims, n) = first;
-                self.one_length = None;
+                *Self::length_index(by_length, dims, n) = first;
+                *one_length = None;
             }
             None => {}
         }
-        Self::length_index(&mut self.by_length, dims, len).insert(point, item);
+        Self::length_index(by_length, dims, len).insert(point, item);
     }
 
     fn length_index(
@@ -88,7 +112,6 @@ impl PerfIndex {
         dims: usize,
         len: usize,
     ) -> &mut OutcomeIndex {
-        let len = len.max(1);
         while by_length.len() < len {
             by_length.push(OutcomeIndex::new(dims));
         }

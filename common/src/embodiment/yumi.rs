@@ -299,8 +299,8 @@ impl YumiArm {
                 }
                 continue;
             }
-            let rv = Vector3::repeat(r);
             if CLEARANCE {
+                let rv = Vector3::repeat(r);
                 gaps(
                     &mut least,
                     &(pa.inf(pb) - rv),
