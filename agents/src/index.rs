@@ -1,25 +1,23 @@
-//! Nearest-neighbour search over normalised outcomes, with kiddo.
+//! Nearest-neighbour search over normalised outcomes: one k-d tree per index, grown point by
+//! point.
 //!
-//! kiddo's immutable tree accepts repeated points (the same touch, objects left in place: normal in
-//! SGIM-PB), which its mutable tree refuses past 32 on one split value. To stay incremental
-//! without rebuilding everything, the index is a logarithmic set of immutable trees (Bentley and
-//! Saxe): the newest points sit in a small scanned buffer; a full buffer becomes a tree, merged
-//! with the trees not larger than it, like a binary counter. Each point is rebuilt O(log n) times
-//! and a query visits O(log n) trees, keeping only the k best it is offered.
+//! A learner inserts one record an iteration and queries a few times in between, so the tree is
+//! incremental: a point goes down to its leaf, and a leaf of more than [`LEAF`] points is split
+//! at the median of its widest coordinate. Copies of one point (the same touch, objects left in
+//! place: normal in SGIM-PB) never split; such a leaf offers only its first k. A tree grown
+//! deeper than twice a balanced one is rebuilt from its points, so that drifting outcomes cannot
+//! turn it into a list.
 //!
-//! Ties are broken by insertion order, with one exception: copies of one point inside one tree,
-//! among which kiddo's layout decides. That is deterministic, but depends on when the buffer was
-//! last turned into a tree, so the buffer's size is part of the results; grouping each tree's
-//! copies would remove it, at the price of a new random stream.
+//! Answers are a full sort's first k in (squared distance, insertion order): ties are broken by
+//! insertion order everywhere, so an answer depends on the points stored, never on the tree's
+//! shape. A query carries the k-th distance found so far and skips every subtree beyond it.
 
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use serde::ser::SerializeSeq;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::cell::Cell;
-use std::num::NonZero;
 
-/// Points scanned linearly before they become a tree.
-const BUFFER: usize = 256;
+/// Points a leaf holds before it is split (copies of one point excepted).
+const LEAF: usize = 16;
 
 /// One neighbour: squared normalised distance, the caller's item id and the point.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,21 +31,24 @@ pub struct Neighbour {
 /// the total order of both (indexes are unique), so that the answer is a full sort's first k
 /// whatever the order of the offers.
 trait Collect {
-    /// How many are kept.
-    fn k(&self) -> usize;
-    /// The k-th distance once k are kept (infinity before): an offer farther is refused.
-    fn bound(&self) -> f64;
-    fn offer(&mut self, d: f64, idx: usize);
+    /// Whether nothing at a squared distance of `d2` or more can be kept: a subtree at least
+    /// that far is skipped.
+    fn beyond(&self, d2: f64) -> bool;
+    fn offer(&mut self, d2: f64, idx: u32);
+    /// A uniform leaf's copies, all at `d2`, their insertion indexes in order.
+    fn offer_copies(&mut self, d2: f64, copies: impl Iterator<Item = u32>);
 }
 
 fn less(a: &(f64, usize), b: &(f64, usize)) -> bool {
     a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).is_lt()
 }
 
-/// The `k` least pairs offered so far, in order, without collecting or sorting more than k.
+/// The `k` least (distance, index) pairs offered so far, in order, without collecting or sorting
+/// more than k.
 struct Nearest {
     k: usize,
     found: Vec<(f64, usize)>,
+    /// The k-th distance once k are kept (infinity before).
     bound: f64,
 }
 
@@ -62,16 +63,12 @@ impl Nearest {
 }
 
 impl Collect for Nearest {
-    fn k(&self) -> usize {
-        self.k
+    fn beyond(&self, d2: f64) -> bool {
+        d2 > self.bound
     }
 
-    fn bound(&self) -> f64 {
-        self.bound
-    }
-
-    fn offer(&mut self, d: f64, idx: usize) {
-        let c = (d, idx);
+    fn offer(&mut self, d2: f64, idx: u32) {
+        let c = (d2, idx as usize);
         if self.found.len() == self.k {
             match self.found.last() {
                 Some(worst) if less(&c, worst) => {
@@ -86,6 +83,13 @@ impl Collect for Nearest {
             self.bound = self.found[self.k - 1].0;
         }
     }
+
+    fn offer_copies(&mut self, d2: f64, copies: impl Iterator<Item = u32>) {
+        // The copies after the first k lose every tie to them.
+        for i in copies.take(self.k) {
+            self.offer(d2, i);
+        }
+    }
 }
 
 /// The least pair offered so far: the nearest point, without an allocation.
@@ -93,82 +97,321 @@ impl Collect for Nearest {
 struct One(Option<(f64, usize)>);
 
 impl Collect for One {
-    fn k(&self) -> usize {
-        1
+    fn beyond(&self, d2: f64) -> bool {
+        self.0.is_some_and(|b| d2 > b.0)
     }
 
-    fn bound(&self) -> f64 {
-        self.0.map_or(f64::INFINITY, |b| b.0)
+    fn offer(&mut self, d2: f64, idx: u32) {
+        let c = (d2, idx as usize);
+        if self.0.is_none_or(|b| less(&c, &b)) {
+            self.0 = Some(c);
+        }
     }
 
-    fn offer(&mut self, d: f64, idx: usize) {
-        if self.0.is_none_or(|b| less(&(d, idx), &b)) {
-            self.0 = Some((d, idx));
+    fn offer_copies(&mut self, d2: f64, mut copies: impl Iterator<Item = u32>) {
+        if let Some(i) = copies.next() {
+            self.offer(d2, i);
         }
     }
 }
 
-/// Offers the buffered points (the first of them at insertion index `first`) to `best`. The
-/// buffer is kept a coordinate per column ([`OutcomeIndex::columns`]), so that the distances of
-/// eight points at a time are computed by the same vector instructions, each summed over the K
-/// coordinates in order as a point's own loop would (the same bits); the compare with the bound
-/// comes after, one point at a time.
-fn scan<const K: usize>(
-    columns: &[Vec<f64>; 4],
-    q: &[f64; 4],
-    first: usize,
-    best: &mut impl Collect,
-) {
-    const CHUNK: usize = 8;
-    let n = columns[0].len();
-    // Most buffered points are farther than the k found: refused without a call. The bound
-    // changes only when an offer is kept.
-    let mut bound = best.bound();
-    let mut offer = |d: f64, i: usize, bound: &mut f64| {
-        if d <= *bound {
-            best.offer(d, first + i);
-            *bound = best.bound();
+/// Squared distance, summed over the coordinates in order from the first square (the bits every
+/// earlier version of this index computed).
+fn dist2<const K: usize>(p: &[f64; K], q: &[f64; K]) -> f64 {
+    let t = p[0] - q[0];
+    let mut d = t * t;
+    for j in 1..K {
+        let t = p[j] - q[j];
+        d += t * t;
+    }
+    d
+}
+
+/// A node in 16 bytes, four to a cache line: a split's value and its two children (points with
+/// `p[dim] < value` below, the others above), or a leaf's number.
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    value: f64,
+    /// The child below, or [`LEAF_TAG`] and a leaf's number.
+    below: u32,
+    /// The child above, the split's coordinate in the top two bits.
+    above: u32,
+}
+
+const LEAF_TAG: u32 = 1 << 31;
+const DIM_SHIFT: u32 = 30;
+
+impl Node {
+    fn leaf(l: u32) -> Self {
+        Node {
+            value: 0.0,
+            below: LEAF_TAG | l,
+            above: 0,
         }
+    }
+
+    fn split(dim: usize, value: f64, below: u32, above: u32) -> Self {
+        debug_assert!(above < 1 << DIM_SHIFT, "over 2^30 nodes");
+        Node {
+            value,
+            below,
+            above: above | (dim as u32) << DIM_SHIFT,
+        }
+    }
+
+    fn as_leaf(&self) -> Option<usize> {
+        (self.below & LEAF_TAG != 0).then_some((self.below & !LEAF_TAG) as usize)
+    }
+
+    fn dim(&self) -> usize {
+        (self.above >> DIM_SHIFT) as usize
+    }
+
+    fn above(&self) -> usize {
+        (self.above & ((1 << DIM_SHIFT) - 1)) as usize
+    }
+}
+
+/// A point and its insertion index.
+#[derive(Debug, Clone, Copy)]
+struct Entry<const K: usize> {
+    p: [f64; K],
+    idx: u32,
+}
+
+/// A leaf's points inline (one leaf, a few cache lines in a row), in insertion order.
+#[derive(Debug, Clone, Copy)]
+struct Leaf<const K: usize> {
+    len: u32,
+    /// Every point the same: it is never split, and its first k answer for all of it. Its
+    /// copies past [`LEAF`] are `KdTree::spill[spill]`.
+    uniform: bool,
+    spill: u32,
+    entries: [Entry<K>; LEAF],
+}
+
+impl<const K: usize> Leaf<K> {
+    const EMPTY: Self = Leaf {
+        len: 0,
+        uniform: false,
+        spill: u32::MAX,
+        entries: [Entry {
+            p: [0.0; K],
+            idx: 0,
+        }; LEAF],
     };
-    let whole = n - n % CHUNK;
-    for start in (0..whole).step_by(CHUNK) {
-        // d = t0^2 first, not 0 + t0^2: the same value (a square is never -0).
-        let c0 = &columns[0][start..start + CHUNK];
-        let mut d: [f64; CHUNK] = std::array::from_fn(|i| (c0[i] - q[0]) * (c0[i] - q[0]));
-        for j in 1..K {
-            let c = &columns[j][start..start + CHUNK];
-            for i in 0..CHUNK {
-                d[i] += (c[i] - q[j]) * (c[i] - q[j]);
+}
+
+/// One index's tree, over points of K coordinates.
+#[derive(Debug)]
+struct KdTree<const K: usize> {
+    /// `nodes[0]` is the root.
+    nodes: Vec<Node>,
+    leaves: Vec<Leaf<K>>,
+    /// Leaves emptied by a split, reused by the next.
+    free: Vec<u32>,
+    /// The insertion indexes of uniform leaves' copies past their first [`LEAF`].
+    spill: Vec<Vec<u32>>,
+    /// Depth up to which the tree is left as it grew (a rebuild raises it if the points cannot
+    /// be made shallower).
+    floor: usize,
+}
+
+impl<const K: usize> KdTree<K> {
+    fn new() -> Self {
+        KdTree {
+            nodes: vec![Node::leaf(0)],
+            leaves: vec![Leaf::EMPTY],
+            free: Vec::new(),
+            spill: Vec::new(),
+            floor: 0,
+        }
+    }
+
+    /// Adds point number `idx`; `all` gives every entry so far (this one last), for a rebuild.
+    fn insert(&mut self, p: [f64; K], idx: u32, all: impl Fn() -> Vec<Entry<K>>) {
+        let mut node = 0;
+        let mut depth = 0;
+        let leaf = loop {
+            let n = self.nodes[node];
+            match n.as_leaf() {
+                Some(l) => break l,
+                None => {
+                    node = if p[n.dim()] < n.value {
+                        n.below as usize
+                    } else {
+                        n.above()
+                    };
+                    depth += 1;
+                }
+            }
+        };
+        let l = &mut self.leaves[leaf];
+        if l.uniform && l.entries[0].p != p {
+            l.uniform = false;
+        }
+        let len = l.len as usize;
+        if len < LEAF {
+            l.entries[len] = Entry { p, idx };
+            l.len += 1;
+        } else if l.uniform {
+            self.spill[l.spill as usize].push(idx);
+        } else {
+            // Full: split, with the copies it held if it was uniform, in insertion order.
+            let mut entries = l.entries.to_vec();
+            if l.spill != u32::MAX {
+                let first = entries[0].p;
+                let copies = std::mem::take(&mut self.spill[l.spill as usize]);
+                entries.extend(copies.into_iter().map(|idx| Entry { p: first, idx }));
+            }
+            entries.push(Entry { p, idx });
+            self.free.push(leaf as u32);
+            let (root, below) = self.build(entries);
+            self.nodes[node] = root;
+            depth += below;
+        }
+        let n = idx as usize + 1;
+        if depth > self.floor.max(2 * balanced_depth(n) + 4) {
+            self.rebuild(all());
+        }
+    }
+
+    /// The tree made anew from every entry, as balanced as medians make it.
+    fn rebuild(&mut self, entries: Vec<Entry<K>>) {
+        self.nodes.clear();
+        self.leaves.clear();
+        self.free.clear();
+        self.spill.clear();
+        self.nodes.push(Node::leaf(0));
+        let (root, depth) = self.build(entries);
+        self.nodes[0] = root;
+        // Points this tree cannot make shallower (long runs of one coordinate) must not be
+        // rebuilt at every insertion.
+        self.floor = 2 * depth;
+    }
+
+    /// A new leaf holding `entries` (all the same point past [`LEAF`]).
+    fn leaf(&mut self, entries: &[Entry<K>], uniform: bool) -> Node {
+        let mut l = Leaf::EMPTY;
+        let inline = entries.len().min(LEAF);
+        l.entries[..inline].copy_from_slice(&entries[..inline]);
+        l.len = inline as u32;
+        l.uniform = uniform;
+        if uniform {
+            l.spill = self.spill.len() as u32;
+            self.spill
+                .push(entries[inline..].iter().map(|e| e.idx).collect());
+        }
+        let at = match self.free.pop() {
+            Some(at) => {
+                self.leaves[at as usize] = l;
+                at
+            }
+            None => {
+                self.leaves.push(l);
+                (self.leaves.len() - 1) as u32
+            }
+        };
+        Node::leaf(at)
+    }
+
+    /// A subtree over these entries (in insertion order, which each leaf keeps), and its depth.
+    fn build(&mut self, entries: Vec<Entry<K>>) -> (Node, usize) {
+        if entries.len() <= LEAF {
+            return (self.leaf(&entries, false), 0);
+        }
+        let (mut lo, mut hi) = (entries[0].p, entries[0].p);
+        for e in &entries {
+            for j in 0..K {
+                lo[j] = lo[j].min(e.p[j]);
+                hi[j] = hi[j].max(e.p[j]);
             }
         }
-        if d.iter().all(|&di| di > bound) {
-            continue;
+        let dim = (0..K)
+            .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])).then(b.cmp(&a)))
+            .unwrap_or(0);
+        if hi[dim] - lo[dim] <= 0.0 {
+            return (self.leaf(&entries, true), 0);
         }
-        for (i, &di) in d.iter().enumerate() {
-            offer(di, start + i, &mut bound);
+        let mut vals: Vec<f64> = entries.iter().map(|e| e.p[dim]).collect();
+        let mid = vals.len() / 2;
+        let (_, median, _) = vals.select_nth_unstable_by(mid, f64::total_cmp);
+        let mut value = *median;
+        if value <= lo[dim] {
+            // At least half are the least value: the split is just above it.
+            value = entries
+                .iter()
+                .map(|e| e.p[dim])
+                .filter(|&v| v > lo[dim])
+                .fold(f64::INFINITY, f64::min);
         }
+        let (below, above): (Vec<_>, Vec<_>) = entries.into_iter().partition(|e| e.p[dim] < value);
+        let (b, db) = self.build(below);
+        let (a, da) = self.build(above);
+        self.nodes.push(b);
+        self.nodes.push(a);
+        let n = self.nodes.len() as u32;
+        (Node::split(dim, value, n - 2, n - 1), 1 + db.max(da))
     }
-    for i in whole..n {
-        let mut d = 0.0;
-        for (j, col) in columns.iter().enumerate().take(K) {
-            let t = col[i] - q[j];
-            d = if j == 0 { t * t } else { d + t * t };
+
+    /// Offers `best` every point that can still be among its k.
+    fn search(&self, q: &[f64; K], best: &mut impl Collect) {
+        self.visit(0, q, [0.0; K], best);
+    }
+
+    /// `off[j]`: how far the node's cell is from `q` along coordinate j (0 where `q` is within
+    /// its range), so that every point of the cell is at least the sum of their squares away.
+    fn visit(&self, node: usize, q: &[f64; K], off: [f64; K], best: &mut impl Collect) {
+        let n = self.nodes[node];
+        if let Some(l) = n.as_leaf() {
+            let leaf = &self.leaves[l];
+            let len = leaf.len as usize;
+            if leaf.uniform {
+                let d = dist2(&leaf.entries[0].p, q);
+                if !best.beyond(d) {
+                    let inline = leaf.entries[..len].iter().map(|e| e.idx);
+                    let more = self.spill[leaf.spill as usize].iter().copied();
+                    best.offer_copies(d, inline.chain(more));
+                }
+                return;
+            }
+            for e in &leaf.entries[..len] {
+                let d = dist2(&e.p, q);
+                if !best.beyond(d) {
+                    best.offer(d, e.idx);
+                }
+            }
+            return;
         }
-        offer(d, i, &mut bound);
+        let dim = n.dim();
+        let t = q[dim] - n.value;
+        let (near, far) = if t < 0.0 {
+            (n.below as usize, n.above())
+        } else {
+            (n.above(), n.below as usize)
+        };
+        self.visit(near, q, off, best);
+        // The far cell is at least |t| away along `dim`. Its bound is summed as a point's
+        // distance is, term for term no larger (rounding is monotone), so that no point is
+        // skipped that could be offered.
+        let mut far_off = off;
+        far_off[dim] = t;
+        if !best.beyond(dist2(&far_off, &[0.0; K])) {
+            self.visit(far, q, far_off, best);
+        }
     }
 }
 
+/// The depth of a tree of `n` points split evenly down to leaves of [`LEAF`].
+fn balanced_depth(n: usize) -> usize {
+    (usize::BITS - (n / LEAF).leading_zeros()) as usize
+}
+
+#[derive(Debug)]
 enum Tree {
-    D2(ImmutableKdTree<f64, 2>),
-    D3(ImmutableKdTree<f64, 3>),
-    D4(ImmutableKdTree<f64, 4>),
-}
-
-/// A tree over points[start..start + len].
-struct Level {
-    tree: Tree,
-    start: usize,
-    len: usize,
+    D2(KdTree<2>),
+    D3(KdTree<3>),
+    D4(KdTree<4>),
 }
 
 /// A nearest-one query's point and its answer: (squared distance, insertion index).
@@ -179,11 +422,7 @@ pub struct OutcomeIndex {
     dims: usize,
     points: Vec<[f64; 4]>,
     items: Vec<u32>,
-    levels: Vec<Level>,
-    /// Points [0, covered) are in trees, the rest in the scanned buffer.
-    covered: usize,
-    /// The buffer's points, coordinate j of each in `columns[j]` (the scan's layout).
-    columns: [Vec<f64>; 4],
+    tree: Tree,
     /// The last nearest-one query and its answer: a learner asks for its goal's nearest outcome
     /// several times in one iteration (the strategy's random probability, the search of M, the
     /// competence before the episode) while the index is unchanged. Emptied by an insertion.
@@ -195,7 +434,6 @@ impl std::fmt::Debug for OutcomeIndex {
         f.debug_struct("OutcomeIndex")
             .field("dims", &self.dims)
             .field("len", &self.points.len())
-            .field("trees", &self.levels.len())
             .finish()
     }
 }
@@ -213,13 +451,16 @@ impl OutcomeIndex {
             (2..=4).contains(&dims),
             "outcome spaces have 2 to 4 dimensions"
         );
+        let tree = match dims {
+            2 => Tree::D2(KdTree::new()),
+            3 => Tree::D3(KdTree::new()),
+            _ => Tree::D4(KdTree::new()),
+        };
         OutcomeIndex {
             dims,
             points: Vec::new(),
             items: Vec::new(),
-            levels: Vec::new(),
-            covered: 0,
-            columns: Default::default(),
+            tree,
             last_one: Cell::new(None),
         }
     }
@@ -236,61 +477,28 @@ impl OutcomeIndex {
     pub fn insert(&mut self, point: &[f64], item: u32) {
         let mut p = [0.0; 4];
         p[..self.dims].copy_from_slice(&point[..self.dims]);
+        let idx = self.points.len() as u32;
         self.points.push(p);
         self.items.push(item);
-        for (col, v) in self.columns.iter_mut().zip(&p[..self.dims]) {
-            col.push(*v);
-        }
         self.last_one.set(None);
-        if self.points.len() - self.covered >= BUFFER {
-            self.carry();
+        let points = &self.points;
+        fn entries<const K: usize>(points: &[[f64; 4]]) -> Vec<Entry<K>> {
+            (points.iter().zip(0u32..))
+                .map(|(p, idx)| Entry { p: to_k(p), idx })
+                .collect()
+        }
+        match &mut self.tree {
+            Tree::D2(t) => t.insert(to_k(&p), idx, || entries(points)),
+            Tree::D3(t) => t.insert(to_k(&p), idx, || entries(points)),
+            Tree::D4(t) => t.insert(to_k(&p), idx, || entries(points)),
         }
     }
 
-    /// Turns the buffer into a tree, merging the newest trees not larger than it.
-    fn carry(&mut self) {
-        let mut start = self.covered;
-        let mut len = self.points.len() - self.covered;
-        while let Some(last) = self.levels.last() {
-            if last.len > len {
-                break;
-            }
-            start = last.start;
-            len += last.len;
-            self.levels.pop();
-        }
-        let pts = &self.points[start..start + len];
-        let built = match self.dims {
-            2 => ImmutableKdTree::new_from_slice(&pts.iter().map(to_k::<2>).collect::<Vec<_>>())
-                .map(Tree::D2),
-            3 => ImmutableKdTree::new_from_slice(&pts.iter().map(to_k::<3>).collect::<Vec<_>>())
-                .map(Tree::D3),
-            _ => ImmutableKdTree::new_from_slice(&pts.iter().map(to_k::<4>).collect::<Vec<_>>())
-                .map(Tree::D4),
-        };
-        match built {
-            Ok(tree) => {
-                self.levels.push(Level { tree, start, len });
-                self.covered = start + len;
-                for col in &mut self.columns {
-                    col.clear();
-                }
-            }
-            // kiddo refuses only an empty slice, which never reaches here; keep scanning if it
-            // ever refuses another: slower, never wrong.
-            Err(_) => {
-                self.levels.clear();
-                self.covered = 0;
-                for (j, col) in self.columns.iter_mut().enumerate().take(self.dims) {
-                    *col = self.points.iter().map(|p| p[j]).collect();
-                }
-            }
-        }
-    }
-
-    /// The `k` nearest points to `query`, nearest first; ties in insertion order, except among
-    /// copies of one point inside one tree, where kiddo's layout decides (the module's doc).
+    /// The `k` nearest points to `query`, nearest first; ties in insertion order.
     pub fn nearest(&self, query: &[f64], k: usize) -> Vec<Neighbour> {
+        if k == 0 {
+            return Vec::new();
+        }
         let mut best = Nearest::new(k);
         self.search(query, &mut best);
         best.found
@@ -303,56 +511,18 @@ impl OutcomeIndex {
             .collect()
     }
 
-    /// Offers every tree's `k` nearest and every buffered point to `best`, which keeps them in
-    /// (distance, insertion index) order whatever the order of the offers.
+    /// Offers `best` every point that can be among its k, in any order: it keeps them in
+    /// (distance, insertion index) order.
     fn search(&self, query: &[f64], best: &mut impl Collect) {
-        let Some(kk) = NonZero::new(best.k()) else {
+        if self.points.is_empty() {
             return;
-        };
+        }
         let mut q = [0.0; 4];
         q[..self.dims].copy_from_slice(&query[..self.dims]);
-        macro_rules! from_tree {
-            ($t:expr, $K:literal, $start:expr) => {
-                if best.k() == 1 {
-                    let r = $t
-                        .query(&to_k::<$K>(&q))
-                        .nearest_one::<SquaredEuclidean<f64>>()
-                        .execute();
-                    best.offer(r.distance, $start + r.item as usize);
-                } else if best.bound().is_finite() {
-                    // k already found: this tree's points farther than the k-th are refused
-                    // anyway, so kiddo need not look for them (a tie at the bound loses too:
-                    // this tree's points were inserted after those found).
-                    for r in $t
-                        .query(&to_k::<$K>(&q))
-                        .nearest_n::<SquaredEuclidean<f64>>(kk)
-                        .within(best.bound())
-                        .execute()
-                    {
-                        best.offer(r.distance, $start + r.item as usize);
-                    }
-                } else {
-                    for r in $t
-                        .query(&to_k::<$K>(&q))
-                        .nearest_n::<SquaredEuclidean<f64>>(kk)
-                        .execute()
-                    {
-                        best.offer(r.distance, $start + r.item as usize);
-                    }
-                }
-            };
-        }
-        for l in &self.levels {
-            match &l.tree {
-                Tree::D2(t) => from_tree!(t, 2, l.start),
-                Tree::D3(t) => from_tree!(t, 3, l.start),
-                Tree::D4(t) => from_tree!(t, 4, l.start),
-            }
-        }
-        match self.dims {
-            2 => scan::<2>(&self.columns, &q, self.covered, best),
-            3 => scan::<3>(&self.columns, &q, self.covered, best),
-            _ => scan::<4>(&self.columns, &q, self.covered, best),
+        match &self.tree {
+            Tree::D2(t) => t.search(&to_k(&q), best),
+            Tree::D3(t) => t.search(&to_k(&q), best),
+            Tree::D4(t) => t.search(&to_k(&q), best),
         }
     }
 
@@ -489,8 +659,6 @@ mod tests {
         let bytes = bincode::serde::encode_to_vec(&idx, bincode::config::standard()).unwrap();
         let (back, _): (OutcomeIndex, usize) =
             bincode::serde::decode_from_slice(&bytes, bincode::config::standard()).unwrap();
-        assert_eq!(back.levels.len(), idx.levels.len());
-        assert_eq!(back.covered, idx.covered);
         for _ in 0..200 {
             let q: Vec<f64> = (0..3).map(|_| rng.random_range(0.0..1.0)).collect();
             assert_eq!(back.nearest(&q, 5), idx.nearest(&q, 5));
@@ -517,48 +685,100 @@ mod tests {
         }
     }
 
+    /// Every answer is a full sort's first k in (distance, insertion order), item for item,
+    /// with many copies of points (repeated outcomes), runs of one coordinate, and points that
+    /// drift (which grow the tree deep, until it is rebuilt).
     #[test]
     fn matches_brute_force_with_duplicates_and_rebuilds() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         for dims in 2..=4 {
-            let mut idx = OutcomeIndex::new(dims);
-            let mut pts: Vec<Vec<f64>> = Vec::new();
-            for i in 0..3000u32 {
-                // Many exact repeats, as repeated outcomes are.
-                let p: Vec<f64> = if i % 3 == 0 && !pts.is_empty() {
-                    pts[rng.random_range(0..pts.len())].clone()
-                } else {
-                    (0..dims).map(|_| rng.random_range(0.0..1.0)).collect()
-                };
-                idx.insert(&p, i + 100);
-                pts.push(p);
-                if i % 97 == 0 {
-                    let q: Vec<f64> = (0..dims).map(|_| rng.random_range(0.0..1.0)).collect();
-                    let got = idx.nearest(&q, 5);
-                    let mut want: Vec<f64> = pts
-                        .iter()
-                        .map(|p| p.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum())
-                        .collect();
-                    want.sort_by(f64::total_cmp);
-                    let gd: Vec<f64> = got.iter().map(|n| n.dist2).collect();
-                    assert_eq!(gd.len(), want.len().min(5));
-                    for (a, b) in gd.iter().zip(&want) {
-                        assert!((a - b).abs() < 1e-12, "dims {dims}: {gd:?} vs {want:?}");
+            for pattern in 0..3 {
+                let mut idx = OutcomeIndex::new(dims);
+                let mut pts: Vec<[f64; 4]> = Vec::new();
+                for i in 0..3000u32 {
+                    let mut p = [0.0; 4];
+                    for v in p.iter_mut().take(dims) {
+                        *v = rng.random_range(0.0..1.0);
                     }
-                    // k = 1 takes kiddo's nearest-one search.
-                    let one = idx.nearest(&q, 1);
-                    assert_eq!(one.len(), 1);
-                    assert!(
-                        (one[0].dist2 - want[0]).abs() < 1e-12,
-                        "dims {dims}: nearest one"
-                    );
-                    for n in &got {
-                        let p = &pts[(n.item - 100) as usize];
-                        let d: f64 = p.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum();
-                        assert!((d - n.dist2).abs() < 1e-12, "item maps to its point");
+                    match pattern {
+                        // Many exact repeats, as repeated outcomes are.
+                        0 if i % 3 == 0 && !pts.is_empty() => {
+                            p = pts[rng.random_range(0..pts.len())]
+                        }
+                        // One coordinate often the same (an object left in place).
+                        1 if i % 2 == 0 => p[1] = 0.25,
+                        // Drifting along the first coordinate.
+                        2 => p[0] = i as f64 / 3000.0,
+                        _ => {}
+                    }
+                    idx.insert(&p[..dims], i + 100);
+                    pts.push(p);
+                    if i % 37 == 0 {
+                        let q: Vec<f64> = (0..dims).map(|_| rng.random_range(0.0..1.0)).collect();
+                        let mut want: Vec<(f64, u32)> = pts
+                            .iter()
+                            .zip(100u32..)
+                            .map(|(p, item)| {
+                                let mut d = 0.0;
+                                for j in 0..dims {
+                                    let t = p[j] - q[j];
+                                    d = if j == 0 { t * t } else { d + t * t };
+                                }
+                                (d, item)
+                            })
+                            .collect();
+                        want.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                        for k in [1, 5, 12] {
+                            let got: Vec<(f64, u32)> = idx
+                                .nearest(&q, k)
+                                .iter()
+                                .map(|n| (n.dist2, n.item))
+                                .collect();
+                            let w = &want[..want.len().min(k)];
+                            assert_eq!(got, w, "dims {dims}, pattern {pattern}, k {k}, after {i}");
+                        }
+                        let one = idx.nearest_one(&q).map(|n| (n.dist2, n.item));
+                        assert_eq!(
+                            one,
+                            Some(want[0]),
+                            "dims {dims}, pattern {pattern}: nearest one"
+                        );
                     }
                 }
+                // Asked at a stored point: its first copy, at distance 0.
+                let at = pts[1234];
+                let first = pts.iter().position(|p| p == &at).unwrap() as u32 + 100;
+                let got = idx.nearest_one(&at[..dims]).unwrap();
+                assert_eq!((got.dist2, got.item), (0.0, first));
             }
         }
+    }
+
+    /// Thousands of copies of one point stay a leaf that offers only its first k, and a deep
+    /// drifting tree is rebuilt: neither costs a query more than a few hundred points.
+    #[test]
+    fn copies_and_drift_keep_the_tree_shallow() {
+        let mut idx = OutcomeIndex::new(2);
+        for i in 0..5000u32 {
+            let p = if i % 2 == 0 {
+                [0.5, 0.5]
+            } else {
+                [i as f64 / 5000.0, 0.1]
+            };
+            idx.insert(&p, i);
+        }
+        let Tree::D2(t) = &idx.tree else { panic!() };
+        fn depth(t: &KdTree<2>, n: usize) -> usize {
+            let node = t.nodes[n];
+            match node.as_leaf() {
+                Some(_) => 0,
+                None => 1 + depth(t, node.below as usize).max(depth(t, node.above())),
+            }
+        }
+        let d = depth(t, 0);
+        assert!(d <= 2 * balanced_depth(5000) + 4, "depth {d}");
+        let got = idx.nearest(&[0.5, 0.5], 3);
+        let items: Vec<u32> = got.iter().map(|n| n.item).collect();
+        assert_eq!(items, [0, 2, 4]);
     }
 }
