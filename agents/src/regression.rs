@@ -18,7 +18,8 @@
 //!   family of actions varying in one direction), the fit stays defined and tends to the
 //!   weighted mean instead of extrapolating; it never needs a minimum number of neighbours.
 
-use nalgebra::DMatrix;
+use common::outcome::MAX_DIMS;
+use nalgebra::{DMatrix, SMatrix};
 
 /// The regression's settings (an algorithm file's `params.regression_sigma`,
 /// `params.regression_sigma_output` and `params.regression_ridge`).
@@ -46,6 +47,7 @@ impl Lwlr {
     pub fn predict(&self, samples: &[Sample<'_>], query: &[f64], base: &[f64]) -> Option<Vec<f64>> {
         let (d, m) = (query.len(), base.len());
         if samples.is_empty()
+            || d > MAX_DIMS
             || samples
                 .iter()
                 .any(|s| s.outcome.len() != d || s.output.len() != m)
@@ -61,38 +63,59 @@ impl Lwlr {
         let exponent = |s: &Sample<'_>| -> f64 {
             sq(s.outcome, query) / two_s2 + sq(s.output, base) / (m.max(1) as f64) / two_o2
         };
-        let nearest = samples.iter().map(exponent).fold(f64::INFINITY, f64::min);
-        // Normal equations of the weighted fit, z = [1, outcome - query].
-        let mut a = DMatrix::<f64>::zeros(d + 1, d + 1);
-        let mut b = DMatrix::<f64>::zeros(d + 1, m);
-        let mut z = vec![1.0; d + 1];
+        let exponents: Vec<f64> = samples.iter().map(exponent).collect();
+        let nearest = exponents.iter().copied().fold(f64::INFINITY, f64::min);
+        // Normal equations of the weighted fit, z = [1, outcome - query], accumulated in flat
+        // column-major arrays (the matrices' own layout, summed in the same order).
+        let n = d + 1;
+        let mut a = [0.0; (MAX_DIMS + 1) * (MAX_DIMS + 1)];
+        let a = &mut a[..n * n];
+        let mut b = vec![0.0; n * m];
+        let mut z = [1.0; MAX_DIMS + 1];
+        let z = &mut z[..n];
         let mut total = 0.0;
-        for s in samples {
-            let w = (nearest - exponent(s)).exp();
+        for (s, e) in samples.iter().zip(&exponents) {
+            let w = (nearest - e).exp();
             total += w;
             for (zj, (o, q)) in z[1..].iter_mut().zip(s.outcome.iter().zip(query)) {
                 *zj = o - q;
             }
-            for i in 0..=d {
+            for i in 0..n {
                 let wz = w * z[i];
-                for j in 0..=d {
-                    a[(i, j)] += wz * z[j];
+                for (j, zj) in z.iter().enumerate() {
+                    a[j * n + i] += wz * zj;
                 }
                 for (k, y) in s.output.iter().enumerate() {
-                    b[(i, k)] += wz * y;
+                    b[k * n + i] += wz * y;
                 }
             }
         }
-        for j in 1..=d {
-            a[(j, j)] += self.ridge * total;
+        for j in 1..n {
+            a[j * n + j] += self.ridge * total;
         }
-        let beta = a.cholesky()?.solve(&b);
-        let prediction: Vec<f64> = beta.row(0).iter().copied().collect();
+        let b = DMatrix::from_vec(n, m, b);
+        // The matrix on the stack at its fixed size: the same factorisation, no allocation.
+        let prediction: Vec<f64> = match n {
+            3 => intercepts::<3>(a, &b),
+            4 => intercepts::<4>(a, &b),
+            5 => intercepts::<5>(a, &b),
+            _ => {
+                let beta = DMatrix::from_column_slice(n, n, a).cholesky()?.solve(&b);
+                Some(beta.row(0).iter().copied().collect())
+            }
+        }?;
         prediction
             .iter()
             .all(|v| v.is_finite())
             .then_some(prediction)
     }
+}
+
+/// Row 0 of A^-1 B (the fit's intercepts) for an N x N column-major A, by Cholesky.
+fn intercepts<const N: usize>(a: &[f64], b: &DMatrix<f64>) -> Option<Vec<f64>> {
+    let a = SMatrix::<f64, N, N>::from_column_slice(a);
+    let beta = a.cholesky()?.solve(b);
+    Some(beta.row(0).iter().copied().collect())
 }
 
 #[cfg(test)]
