@@ -182,6 +182,9 @@ struct Entry<const K: usize> {
 /// A leaf's points inline (one leaf, a few cache lines in a row), in insertion order.
 #[derive(Debug, Clone, Copy)]
 struct Leaf<const K: usize> {
+    /// The box of its points: a query skips the leaf when even the box is too far.
+    lo: [f64; K],
+    hi: [f64; K],
     len: u32,
     /// Every point the same: it is never split, and its first k answer for all of it. Its
     /// copies past [`LEAF`] are `KdTree::spill[spill]`.
@@ -191,7 +194,30 @@ struct Leaf<const K: usize> {
 }
 
 impl<const K: usize> Leaf<K> {
+    fn widen(&mut self, p: &[f64; K]) {
+        for ((lo, hi), v) in self.lo.iter_mut().zip(&mut self.hi).zip(p) {
+            *lo = lo.min(*v);
+            *hi = hi.max(*v);
+        }
+    }
+
+    /// How far its box is from `q` along each coordinate (0 within): every point of the leaf is
+    /// at least that far along each, so at least the sum of their squares away.
+    fn offsets(&self, q: &[f64; K]) -> [f64; K] {
+        std::array::from_fn(|j| {
+            if q[j] < self.lo[j] {
+                self.lo[j] - q[j]
+            } else if q[j] > self.hi[j] {
+                q[j] - self.hi[j]
+            } else {
+                0.0
+            }
+        })
+    }
+
     const EMPTY: Self = Leaf {
+        lo: [f64::INFINITY; K],
+        hi: [f64::NEG_INFINITY; K],
         len: 0,
         uniform: false,
         spill: u32::MAX,
@@ -254,6 +280,7 @@ impl<const K: usize> KdTree<K> {
         if len < LEAF {
             l.entries[len] = Entry { p, idx };
             l.len += 1;
+            l.widen(&p);
         } else if l.uniform {
             self.spill[l.spill as usize].push(idx);
         } else {
@@ -296,6 +323,9 @@ impl<const K: usize> KdTree<K> {
         let inline = entries.len().min(LEAF);
         l.entries[..inline].copy_from_slice(&entries[..inline]);
         l.len = inline as u32;
+        for e in &entries[..inline] {
+            l.widen(&e.p);
+        }
         l.uniform = uniform;
         if uniform {
             l.spill = self.spill.len() as u32;
@@ -373,6 +403,9 @@ impl<const K: usize> KdTree<K> {
                     let more = self.spill[leaf.spill as usize].iter().copied();
                     best.offer_copies(d, inline.chain(more));
                 }
+                return;
+            }
+            if best.beyond(dist2(&leaf.offsets(q), &[0.0; K])) {
                 return;
             }
             for e in &leaf.entries[..len] {
