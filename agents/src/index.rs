@@ -350,13 +350,11 @@ impl<const K: usize> KdTree<K> {
         if entries.len() <= LEAF {
             return (self.leaf(&entries, false), 0);
         }
-        let (mut lo, mut hi) = (entries[0].p, entries[0].p);
+        let mut cell = Leaf::EMPTY;
         for e in &entries {
-            for j in 0..K {
-                lo[j] = lo[j].min(e.p[j]);
-                hi[j] = hi[j].max(e.p[j]);
-            }
+            cell.widen(&e.p);
         }
+        let (lo, hi) = (cell.lo, cell.hi);
         let dim = (0..K)
             .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])).then(b.cmp(&a)))
             .unwrap_or(0);

@@ -42,8 +42,9 @@ pub struct Sample<'a> {
 
 impl Lwlr {
     /// The output the neighbours predict at `query`, around `base` (the output of the record
-    /// the strategy would reuse without regression); `None` with no neighbour, neighbours whose
-    /// sizes differ from the query's, the base's or each other's, or a fit that is not finite.
+    /// the strategy would reuse without regression); `None` with no neighbour, a query of more
+    /// than [`MAX_DIMS`] coordinates (no outcome space has more), neighbours whose sizes differ
+    /// from the query's, the base's or each other's, or a fit that is not finite.
     pub fn predict(&self, samples: &[Sample<'_>], query: &[f64], base: &[f64]) -> Option<Vec<f64>> {
         let (d, m) = (query.len(), base.len());
         if samples.is_empty()
