@@ -1,11 +1,17 @@
-//! How a learner's cost grows with what it has learned (issue 19, item 4): the wall time of one
-//! iteration, averaged over the 1,000 iterations before 1,000, 10,000, 25,000, 100,000 and
-//! 250,000, and the resident memory per stored record, for SGIM-PB on the simulation setup and
-//! goal babbling on the planar arm. No evaluation, no record: the learner's own steps only.
+//! How a learner's cost grows with what it has learned (issue 19, item 4): the cost of one
+//! iteration, averaged over the last tenth of the iterations (at least 1,000) before 1,000,
+//! 10,000, 25,000, 100,000 and 250,000, and the resident memory per stored record, for SGIM-PB on the simulation
+//! setup and goal babbling on the planar arm. No evaluation, no record: the learner's own steps
+//! only.
 //!
 //!     cargo bench -p runner --bench growth [-- --max N] [--only sgim-pb|goal-babbling]
 //!
-//! Run on one core (`taskset -c 0`) to compare two versions side by side. Prints a table.
+//! The cost is the thread's CPU time (Linux's schedstat), not the wall clock: on a shared
+//! machine a window of wall time counts whatever else ran on the core, which made one window of
+//! 1,000 iterations vary by a third. A tenth (2,500 iterations before 25,000, 25,000 before
+//! 250,000) averages over the strategies' mix as it is at that point. Other tenants still slow
+//! the memory: run on one core (`taskset -c 0`), and compare two versions side by side.
+//! Prints a table.
 
 use agents::{AlgorithmConfig, Learner};
 use common::Setup;
@@ -13,7 +19,18 @@ use std::path::Path;
 use std::time::Instant;
 
 const CHECKPOINTS: [usize; 5] = [1_000, 10_000, 25_000, 100_000, 250_000];
-const WINDOW: usize = 1_000;
+/// Each checkpoint's window: the last 1/WINDOW_FRACTION of the iterations before it, at least
+/// 1,000.
+const WINDOW_FRACTION: usize = 10;
+
+/// Nanoseconds this thread has run on a CPU (`/proc/thread-self/schedstat`'s first field), or the
+/// wall clock where that file is missing.
+fn cpu_ns(start: Instant) -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+        .unwrap_or_else(|| start.elapsed().as_secs_f64() * 1e9)
+}
 
 fn rss_bytes() -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -34,14 +51,17 @@ fn grow(name: &str, setup: &str, algorithm: &str, max: usize) {
     let algorithm = AlgorithmConfig::shipped(algorithm).unwrap();
     let base = rss_bytes().unwrap_or(0.0);
     let mut learner = Learner::new(setup.world().clone(), algorithm, &teachers, None, 1).unwrap();
-    let mut window_start = Instant::now();
+    let start = Instant::now();
+    let mut window_start = cpu_ns(start);
+    // At least 1,000 iterations: the CPU time is counted by the scheduler's tick (4 ms here).
+    let window = |c: usize| (c / WINDOW_FRACTION).max(1_000).min(c);
     for i in 1..=max {
-        learner.step().unwrap();
-        if CHECKPOINTS.contains(&(i + WINDOW)) {
-            window_start = Instant::now();
+        if CHECKPOINTS.iter().any(|&c| c - window(c) == i - 1) {
+            window_start = cpu_ns(start);
         }
-        if CHECKPOINTS.contains(&i) {
-            let us = window_start.elapsed().as_secs_f64() * 1e6 / WINDOW as f64;
+        learner.step().unwrap();
+        if let Some(&c) = CHECKPOINTS.iter().find(|&&c| c == i) {
+            let us = (cpu_ns(start) - window_start) / 1e3 / window(c) as f64;
             let records = learner.memory().records().len().max(1);
             let per_record = rss_bytes().map(|r| (r - base).max(0.0) / records as f64);
             println!(
@@ -67,7 +87,7 @@ fn main() {
     let only = value("--only");
     let child = args.iter().any(|a| a == "--child");
     if !child {
-        println!("| learner | iterations | us per iteration (last 1,000) | records | resident bytes per record |");
+        println!("| learner | iterations | us per iteration (CPU time, last tenth) | records | resident bytes per record |");
         println!("|---|---|---|---|---|");
     }
     let runs = [
