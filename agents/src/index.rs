@@ -560,6 +560,11 @@ impl OutcomeIndex {
     /// The nearest point to `query` (the first inserted among equally near ones), if any:
     /// `nearest(query, 1)` without its allocations.
     pub fn nearest_one(&self, query: &[f64]) -> Option<Neighbour> {
+        self.nearest_one_at(query).map(|(n, _)| n)
+    }
+
+    /// [`Self::nearest_one`] and the point's insertion index (its place in [`Self::entries`]).
+    pub fn nearest_one_at(&self, query: &[f64]) -> Option<(Neighbour, usize)> {
         let mut q = [0.0; 4];
         q[..self.dims].copy_from_slice(&query[..self.dims]);
         let found = match self.last_one.get() {
@@ -572,10 +577,13 @@ impl OutcomeIndex {
                 best.0
             }
         };
-        found.map(|(d, idx)| Neighbour {
-            dist2: d,
-            item: self.items[idx],
-            point: self.points[idx],
+        found.map(|(d, idx)| {
+            let n = Neighbour {
+                dist2: d,
+                item: self.items[idx],
+                point: self.points[idx],
+            };
+            (n, idx)
         })
     }
 

@@ -7,7 +7,11 @@
 //! use, and as a lower bound) and once per length. The best of length n is the nearest of that
 //! length; lengths are walked shortest first, and the walk stops as soon as even the nearest
 //! distance of all, d_min, could not beat the best found at the next length
-//! (d_min * gamma^n >= best perf, valid since gamma >= 1). While every record has one length
+//! (d_min * gamma^n >= best perf, valid since gamma >= 1). The nearest of all, of length L, is
+//! also the nearest of length L: it starts the walk as the best so far, and no longer length
+//! can beat it, so that only the lengths shorter than L are searched (a search per length was
+//! most of a learner's queries: 50 of 63 an iteration at 250,000 iterations, measured with
+//! counters before this). While every record has one length
 //! (a learner of single primitives), that length's index would be the whole one, tree for
 //! tree, and is made only when a second length arrives.
 
@@ -23,6 +27,8 @@ pub struct PerfIndex {
     /// its life): that length's index would be `all` point for point, tree for tree, so it is
     /// not kept twice. `by_length` is empty then.
     one_length: Option<usize>,
+    /// The length of each record of `all`, in its insertion order.
+    lengths: Vec<u32>,
 }
 
 /// The record of least perf found for a goal.
@@ -39,6 +45,7 @@ impl PerfIndex {
             all: OutcomeIndex::new(dims),
             by_length: Vec::new(),
             one_length: None,
+            lengths: Vec::new(),
         }
     }
 
@@ -46,8 +53,10 @@ impl PerfIndex {
     /// points' insertion order, so that every tree is the one the saved run had.
     pub fn rebuild(all: OutcomeIndex, len_of: impl Fn(u32) -> usize) -> Self {
         let (mut by_length, mut one_length) = (Vec::new(), None);
+        let mut lengths = Vec::with_capacity(all.len());
         for (so_far, (point, item)) in all.entries().enumerate() {
             let len = len_of(item);
+            lengths.push(stored_length(len));
             Self::index_length(
                 &mut by_length,
                 &mut one_length,
@@ -62,6 +71,7 @@ impl PerfIndex {
             all,
             by_length,
             one_length,
+            lengths,
         }
     }
 
@@ -71,6 +81,7 @@ impl PerfIndex {
         let (by_length, one_length) = (&mut self.by_length, &mut self.one_length);
         Self::index_length(by_length, one_length, &self.all, so_far, point, item, len);
         self.all.insert(point, item);
+        self.lengths.push(stored_length(len));
     }
 
     /// The per-length part of an insertion, the records before it being the first `so_far` of
@@ -84,7 +95,7 @@ impl PerfIndex {
         item: u32,
         len: usize,
     ) {
-        let len = len.max(1);
+        let len = stored_length(len) as usize;
         let dims = all.dims();
         match *one_length {
             None if by_length.is_empty() => {
@@ -151,7 +162,7 @@ impl PerfIndex {
     /// The record of least perf = d * gamma^len, exactly; on a tie the shorter one, then the
     /// earlier stored one.
     pub fn best(&self, query: &[f64], gamma: f64) -> Option<Best> {
-        let nearest = self.all.nearest_one(query)?;
+        let (nearest, at) = self.all.nearest_one_at(query)?;
         // Records of one length only: the walk would find the shorter lengths empty and take
         // that length's nearest, which is all's.
         if let Some(n) = self.one_length {
@@ -162,18 +173,36 @@ impl PerfIndex {
             });
         }
         let d_min = nearest.dist2.sqrt();
-        let mut best: Option<Best> = None;
-        for (i, idx) in self.by_length.iter().enumerate() {
+        // The nearest of all is the nearest of its length L (the first stored among equally
+        // near ones in both indexes, which store in the same order): what the walk would find
+        // at L. Past L nothing beats it (gamma >= 1), so the walk ends before L.
+        let (mut best, lengths) = if gamma >= 1.0 {
+            let len = self.lengths[at] as usize;
+            let seed = Best {
+                neighbour: nearest,
+                len,
+                perf: d_min * gamma.powf(len as f64),
+            };
+            (Some(seed), len - 1)
+        } else {
+            (None, self.by_length.len())
+        };
+        for (i, idx) in self.by_length.iter().enumerate().take(lengths) {
             let len = i + 1;
             let weight = gamma.powf(len as f64);
             if let Some(b) = &best {
-                if gamma >= 1.0 && d_min * weight >= b.perf {
+                // Nothing of this length or longer is nearer than d_min: it cannot have a lower
+                // perf than b, nor an equal one at a length shorter than b's.
+                let bound = d_min * weight;
+                if gamma >= 1.0 && (bound > b.perf || (bound == b.perf && b.len <= len)) {
                     break;
                 }
             }
             if let Some(n) = idx.nearest_one(query) {
                 let perf = n.dist2.sqrt() * weight;
-                if best.is_none_or(|b| perf < b.perf) {
+                // On equal perf the shorter record: lengths are walked shortest first, and
+                // only the seed can be longer than the length walked.
+                if best.is_none_or(|b| perf < b.perf || (perf == b.perf && len < b.len)) {
                     best = Some(Best {
                         neighbour: n,
                         len,
@@ -184,6 +213,11 @@ impl PerfIndex {
         }
         best
     }
+}
+
+/// A record's length as the index keeps it: the per-length indexes start at length 1.
+fn stored_length(len: usize) -> u32 {
+    len.max(1) as u32
 }
 
 #[cfg(test)]
@@ -207,23 +241,30 @@ mod tests {
                 let len = rng.random_range(1..=12);
                 idx.insert(&p, i, len);
                 records.push((p, len));
-                if i % 53 == 0 {
-                    let q: Vec<f64> = (0..dims).map(|_| rng.random_range(-0.2..1.2)).collect();
-                    let want = records
-                        .iter()
-                        .map(|(p, n)| {
+                if i % 53 == 0 || i % 59 == 0 {
+                    // Now and then a stored point itself: every copy of it is at perf 0,
+                    // whatever its length, and the tie must go to the shortest, then the first.
+                    let q: Vec<f64> = if i % 59 == 0 {
+                        records[rng.random_range(0..records.len())].0.clone()
+                    } else {
+                        (0..dims).map(|_| rng.random_range(-0.2..1.2)).collect()
+                    };
+                    // The least (perf, length, order stored), by brute force.
+                    let (want, want_len, want_item) = (records.iter().zip(0u32..))
+                        .map(|((p, n), item)| {
                             let d2: f64 = p.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum();
-                            d2.sqrt() * gamma.powf(*n as f64)
+                            (d2.sqrt() * gamma.powf(*n as f64), *n, item)
                         })
-                        .fold(f64::INFINITY, f64::min);
+                        .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)))
+                        .unwrap();
                     let got = idx.best(&q, gamma).unwrap();
-                    assert!(
-                        (got.perf - want).abs() < 1e-12,
+                    assert_eq!(
+                        (got.perf.to_bits(), got.len, got.neighbour.item),
+                        (want.to_bits(), want_len, want_item),
                         "dims {dims}, gamma {gamma}: {} vs {want}",
                         got.perf
                     );
-                    let (p, n) = &records[got.neighbour.item as usize];
-                    assert_eq!(*n, got.len, "the record's own length");
+                    let (p, _) = &records[got.neighbour.item as usize];
                     assert_eq!(&p[..], &got.neighbour.point[..dims]);
                 }
             }
