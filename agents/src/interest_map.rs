@@ -105,11 +105,12 @@ struct SpaceMap {
 }
 
 impl SpaceMap {
-    fn leaf_of(&self, x: &[f64]) -> usize {
+    /// The leaf node holding `x`, and its region.
+    fn leaf_of(&self, x: &[f64]) -> (usize, usize) {
         let mut n = 0;
         loop {
             match self.nodes[n] {
-                Node::Leaf(r) => return r,
+                Node::Leaf(r) => return (n, r),
                 Node::Split {
                     dim,
                     value,
@@ -173,13 +174,6 @@ impl SpaceMap {
             }
         }
         Ok(())
-    }
-
-    fn node_of_region(&self, region: usize) -> usize {
-        self.nodes
-            .iter()
-            .position(|n| matches!(n, Node::Leaf(r) if *r == region))
-            .unwrap_or(0)
     }
 }
 
@@ -426,7 +420,7 @@ impl InterestMap {
         for d in 0..m.dims {
             p[d] = x[d].clamp(0.0, 1.0);
         }
-        let r = m.leaf_of(&p);
+        let (node, r) = m.leaf_of(&p);
         let before = m.regions.len();
         let region = &mut m.regions[r];
         region.points.push(Point {
@@ -436,7 +430,7 @@ impl InterestMap {
         });
         region.recent[strategy].push(interest, window);
         if region.points.len() > split {
-            split_region(m, r, window, min_width, self.n_strategies);
+            split_region(m, node, r, window, min_width, self.n_strategies);
         }
         let also = (self.maps[i].regions.len() > before).then_some(before);
         self.update_wheel(i, r, also);
@@ -452,8 +446,16 @@ fn served_by(allowed: &[Vec<bool>], n_strategies: usize) -> Vec<Vec<usize>> {
 }
 
 /// Splits region `r` of `m` in two where |L| |R| (mean_L - mean_R)^2 is largest; the widest
-/// dimension's middle when the interests do not tell the halves apart.
-fn split_region(m: &mut SpaceMap, r: usize, window: usize, min_width: f64, n_strategies: usize) {
+/// dimension's middle when the interests do not tell the halves apart. `node` is the leaf node
+/// of `r` (found on the way down: searching the nodes for it cost as much as the map had).
+fn split_region(
+    m: &mut SpaceMap,
+    node: usize,
+    r: usize,
+    window: usize,
+    min_width: f64,
+    n_strategies: usize,
+) {
     let region = &m.regions[r];
     let n = region.points.len();
     let mut best: Option<(f64, usize, f64)> = None;
@@ -518,7 +520,6 @@ fn split_region(m: &mut SpaceMap, r: usize, window: usize, min_width: f64, n_str
         side.points.push(*p);
         side.recent[p.strategy as usize].push(p.interest, window);
     }
-    let node = m.node_of_region(r);
     let rr = m.regions.len();
     m.regions[r] = left;
     m.regions.push(right);
