@@ -1,17 +1,22 @@
 //! How a learner's cost grows with what it has learned (issue 19, item 4): the cost of one
-//! iteration, averaged over the last tenth of the iterations (at least 1,000) before 1,000,
-//! 10,000, 25,000, 100,000 and 250,000, and the resident memory per stored record, for SGIM-PB on the simulation
+//! iteration over the last tenth of the iterations (at least 1,000) before 1,000, 10,000, 25,000,
+//! 100,000 and 250,000, and the resident memory per stored record, for SGIM-PB on the simulation
 //! setup and goal babbling on the planar arm. No evaluation, no record: the learner's own steps
 //! only.
 //!
 //!     cargo bench -p runner --bench growth [-- --max N] [--only sgim-pb|goal-babbling]
 //!
-//! The cost is the thread's CPU time (Linux's schedstat), not the wall clock: on a shared
-//! machine a window of wall time counts whatever else ran on the core, which made one window of
-//! 1,000 iterations vary by a third. A tenth (2,500 iterations before 25,000, 25,000 before
-//! 250,000) averages over the strategies' mix as it is at that point. Other tenants still slow
-//! the memory: run on one core (`taskset -c 0`), and compare two versions side by side.
-//! Prints a table.
+//! Two figures per window, since this machine is shared:
+//! - the median over 25 slices of the window of the wall time per iteration: a slice during
+//!   which another process had the core is left out, but so is a rare costly iteration (a tree
+//!   rebuilt), which the mean would spread;
+//! - the mean CPU time of the thread (Linux's schedstat): other processes' time is left out,
+//!   but the kernel here counts it by its 4 ms tick, so that it is exact only over windows of
+//!   many ticks (SGIM-PB's, not goal babbling's below 25,000).
+//!
+//! A tenth (2,500 iterations before 25,000, 25,000 before 250,000) averages over the
+//! strategies' mix as it is at that point. Other tenants still slow the memory: run on one core
+//! (`taskset -c 0`), and compare two versions side by side. Prints a table.
 
 use agents::{AlgorithmConfig, Learner};
 use common::Setup;
@@ -22,6 +27,8 @@ const CHECKPOINTS: [usize; 5] = [1_000, 10_000, 25_000, 100_000, 250_000];
 /// Each checkpoint's window: the last 1/WINDOW_FRACTION of the iterations before it, at least
 /// 1,000.
 const WINDOW_FRACTION: usize = 10;
+/// Slices of a window whose median is the first figure.
+const SLICES: usize = 25;
 
 /// Nanoseconds this thread has run on a CPU (`/proc/thread-self/schedstat`'s first field), or the
 /// wall clock where that file is missing.
@@ -53,19 +60,34 @@ fn grow(name: &str, setup: &str, algorithm: &str, max: usize) {
     let mut learner = Learner::new(setup.world().clone(), algorithm, &teachers, None, 1).unwrap();
     let start = Instant::now();
     let mut window_start = cpu_ns(start);
-    // At least 1,000 iterations: the CPU time is counted by the scheduler's tick (4 ms here).
     let window = |c: usize| (c / WINDOW_FRACTION).max(1_000).min(c);
+    // Seconds per iteration of each slice of the current window.
+    let mut slices: Vec<f64> = Vec::with_capacity(SLICES);
+    let mut slice_start = Instant::now();
     for i in 1..=max {
         if CHECKPOINTS.iter().any(|&c| c - window(c) == i - 1) {
             window_start = cpu_ns(start);
+            slices.clear();
+            slice_start = Instant::now();
         }
         learner.step().unwrap();
+        // Within a window, the end of a slice: the window's iterations cut in SLICES parts.
+        if let Some(&c) = CHECKPOINTS.iter().find(|&&c| i > c - window(c) && i <= c) {
+            let (w, done) = (window(c), i - (c - window(c)));
+            if done * SLICES / w > slices.len() {
+                let n = w / SLICES;
+                slices.push(slice_start.elapsed().as_secs_f64() / n as f64);
+                slice_start = Instant::now();
+            }
+        }
         if let Some(&c) = CHECKPOINTS.iter().find(|&&c| c == i) {
-            let us = (cpu_ns(start) - window_start) / 1e3 / window(c) as f64;
+            let cpu = (cpu_ns(start) - window_start) / 1e3 / window(c) as f64;
+            slices.sort_by(f64::total_cmp);
+            let median = slices[slices.len() / 2] * 1e6;
             let records = learner.memory().records().len().max(1);
             let per_record = rss_bytes().map(|r| (r - base).max(0.0) / records as f64);
             println!(
-                "| {name} | {i} | {us:.1} | {records} | {} |",
+                "| {name} | {i} | {median:.1} | {cpu:.1} | {records} | {} |",
                 per_record.map_or("-".into(), |b| format!("{b:.0}"))
             );
         }
@@ -87,8 +109,8 @@ fn main() {
     let only = value("--only");
     let child = args.iter().any(|a| a == "--child");
     if !child {
-        println!("| learner | iterations | us per iteration (CPU time, last tenth) | records | resident bytes per record |");
-        println!("|---|---|---|---|---|");
+        println!("| learner | iterations | us per iteration (median of slices) | us per iteration (CPU time) | records | resident bytes per record |");
+        println!("|---|---|---|---|---|---|");
     }
     let runs = [
         ("sgim-pb", "configs/setups/simulation.toml", "SGIM-PB"),
