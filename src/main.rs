@@ -6,6 +6,12 @@ mod commands;
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+/// mimalloc rather than glibc's malloc: a learner stores millions of small records, and at
+/// 250,000 iterations glibc's frees and consolidations took 9 % of an iteration
+/// (docs/learner.md#allocator).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(
     name = "sgim",

@@ -22,6 +22,9 @@ use agents::{AlgorithmConfig, Learner};
 use common::Setup;
 use std::path::Path;
 use std::time::Instant;
+/// The `sgim` command's allocator (src/main.rs).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 const CHECKPOINTS: [usize; 5] = [1_000, 10_000, 25_000, 100_000, 250_000];
 /// Each checkpoint's window: the last 1/WINDOW_FRACTION of the iterations before it, at least
