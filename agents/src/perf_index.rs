@@ -5,15 +5,15 @@
 //! record a little farther away can beat the nearest one. The records of a space are therefore
 //! indexed twice: once all together (for the nearest distance, which competence and evaluation
 //! use, and as a lower bound) and once per length. The best of length n is the nearest of that
-//! length; lengths are walked shortest first, and the walk stops as soon as even the nearest
-//! distance of all, d_min, could not beat the best found at the next length
-//! (d_min * gamma^n >= best perf, valid since gamma >= 1). The nearest of all, of length L, is
-//! also the nearest of length L: it starts the walk as the best so far, and no longer length
-//! can beat it, so that only the lengths shorter than L are searched (a search per length was
-//! most of a learner's queries: 50 of 63 an iteration at 250,000 iterations, measured with
-//! counters before this). While every record has one length
-//! (a learner of single primitives), that length's index would be the whole one, tree for
-//! tree, and is made only when a second length arrives.
+//! length. The nearest of all, of length L, is also the nearest of length L: it starts the walk
+//! as the best so far, and no longer length can beat it (valid since gamma >= 1), so that only
+//! the lengths shorter than L are searched (a search per length was most of a learner's
+//! queries: 50 of 63 an iteration at 250,000 iterations, counted before this). They are walked
+//! shortest first, and the walk stops as soon as even the nearest distance of all, d_min, could
+//! not beat the best so far at the next length n: d_min * gamma^n above its perf, or equal to it
+//! with the best no longer than n. While every record has one length (a learner of single
+//! primitives), that length's index would be the whole one, tree for tree, and is made only
+//! when a second length arrives.
 
 use crate::index::{Neighbour, OutcomeIndex};
 
@@ -160,7 +160,7 @@ impl PerfIndex {
     }
 
     /// The record of least perf = d * gamma^len, exactly; on a tie the shorter one, then the
-    /// earlier stored one.
+    /// nearer (two distances can round to one perf), then the earlier stored one.
     pub fn best(&self, query: &[f64], gamma: f64) -> Option<Best> {
         let (nearest, at) = self.all.nearest_one_at(query)?;
         // Records of one length only: the walk would find the shorter lengths empty and take
@@ -249,13 +249,18 @@ mod tests {
                     } else {
                         (0..dims).map(|_| rng.random_range(-0.2..1.2)).collect()
                     };
-                    // The least (perf, length, order stored), by brute force.
-                    let (want, want_len, want_item) = (records.iter().zip(0u32..))
+                    // The least (perf, length, squared distance, order stored), by brute force.
+                    let (want, want_len, _, want_item) = (records.iter().zip(0u32..))
                         .map(|((p, n), item)| {
                             let d2: f64 = p.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum();
-                            (d2.sqrt() * gamma.powf(*n as f64), *n, item)
+                            (d2.sqrt() * gamma.powf(*n as f64), *n, d2, item)
                         })
-                        .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)))
+                        .min_by(|a, b| {
+                            (a.0.total_cmp(&b.0))
+                                .then(a.1.cmp(&b.1))
+                                .then(a.2.total_cmp(&b.2))
+                                .then(a.3.cmp(&b.3))
+                        })
                         .unwrap();
                     let got = idx.best(&q, gamma).unwrap();
                     assert_eq!(

@@ -10,9 +10,9 @@
 //! - the median over 25 slices of the window of the wall time per iteration: a slice during
 //!   which another process had the core is left out, but so is a rare costly iteration (a tree
 //!   rebuilt), which the mean would spread;
-//! - the mean CPU time of the thread (Linux's schedstat): other processes' time is left out,
-//!   but the kernel here counts it by its 4 ms tick, so that it is exact only over windows of
-//!   many ticks (SGIM-PB's, not goal babbling's below 25,000).
+//! - the mean CPU time of the thread (`CLOCK_THREAD_CPUTIME_ID`): other processes' time is left
+//!   out, rare costly iterations are in. (Linux's `/proc/thread-self/schedstat` is no substitute:
+//!   read by the thread itself it lags by up to a scheduler tick, 4 ms here.)
 //!
 //! A tenth (2,500 iterations before 25,000, 25,000 before 250,000) averages over the
 //! strategies' mix as it is at that point. Other tenants still slow the memory: run on one core
@@ -32,14 +32,35 @@ const CHECKPOINTS: [usize; 5] = [1_000, 10_000, 25_000, 100_000, 250_000];
 const WINDOW_FRACTION: usize = 10;
 /// Slices of a window whose median is the first figure.
 const SLICES: usize = 25;
+// Every window (a tenth of a checkpoint, or 1,000) is cut into slices of equal length.
+const _: () = {
+    let mut i = 0;
+    while i < CHECKPOINTS.len() {
+        let c = CHECKPOINTS[i];
+        let w = if c / WINDOW_FRACTION > 1_000 {
+            c / WINDOW_FRACTION
+        } else {
+            1_000
+        };
+        assert!(w % SLICES == 0);
+        i += 1;
+    }
+};
 
-/// Nanoseconds this thread has run on a CPU (`/proc/thread-self/schedstat`'s first field), or the
-/// wall clock where that file is missing.
+/// Nanoseconds this thread has run on a CPU, or the wall clock since `start` where that clock
+/// cannot be read.
 fn cpu_ns(start: Instant) -> f64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
-        .unwrap_or_else(|| start.elapsed().as_secs_f64() * 1e9)
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `t` is a valid timespec for the call to write.
+    let ok = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) } == 0;
+    if ok {
+        t.tv_sec as f64 * 1e9 + t.tv_nsec as f64
+    } else {
+        start.elapsed().as_secs_f64() * 1e9
+    }
 }
 
 fn rss_bytes() -> Option<f64> {
