@@ -32,17 +32,28 @@ const CHECKPOINTS: [usize; 5] = [1_000, 10_000, 25_000, 100_000, 250_000];
 const WINDOW_FRACTION: usize = 10;
 /// Slices of a window whose median is the first figure.
 const SLICES: usize = 25;
-// Every window (a tenth of a checkpoint, or 1,000) is cut into slices of equal length.
+
+/// Checkpoint `c`'s window: its last tenth of iterations, at least 1,000 (but not past the start).
+const fn window(c: usize) -> usize {
+    let w = if c / WINDOW_FRACTION > 1_000 {
+        c / WINDOW_FRACTION
+    } else {
+        1_000
+    };
+    if w < c {
+        w
+    } else {
+        c
+    }
+}
+
+// Every window is cut into slices of equal length, and starts after the one before ends.
 const _: () = {
     let mut i = 0;
     while i < CHECKPOINTS.len() {
         let c = CHECKPOINTS[i];
-        let w = if c / WINDOW_FRACTION > 1_000 {
-            c / WINDOW_FRACTION
-        } else {
-            1_000
-        };
-        assert!(w % SLICES == 0);
+        assert!(window(c).is_multiple_of(SLICES));
+        assert!(i == 0 || c - window(c) >= CHECKPOINTS[i - 1]);
         i += 1;
     }
 };
@@ -83,38 +94,35 @@ fn grow(name: &str, setup: &str, algorithm: &str, max: usize) {
     let base = rss_bytes().unwrap_or(0.0);
     let mut learner = Learner::new(setup.world().clone(), algorithm, &teachers, None, 1).unwrap();
     let start = Instant::now();
-    let mut window_start = cpu_ns(start);
-    let window = |c: usize| (c / WINDOW_FRACTION).max(1_000).min(c);
-    // Seconds per iteration of each slice of the current window.
-    let mut slices: Vec<f64> = Vec::with_capacity(SLICES);
-    let mut slice_start = Instant::now();
-    for i in 1..=max {
-        if CHECKPOINTS.iter().any(|&c| c - window(c) == i - 1) {
-            window_start = cpu_ns(start);
-            slices.clear();
-            slice_start = Instant::now();
+    let mut done = 0;
+    for &c in CHECKPOINTS.iter().filter(|&&c| c <= max) {
+        let w = window(c);
+        while done < c - w {
+            learner.step().unwrap();
+            done += 1;
         }
-        learner.step().unwrap();
-        // Within a window, the end of a slice: the window's iterations cut in SLICES parts.
-        if let Some(&c) = CHECKPOINTS.iter().find(|&&c| i > c - window(c) && i <= c) {
-            let (w, done) = (window(c), i - (c - window(c)));
-            if done * SLICES / w > slices.len() {
-                let n = w / SLICES;
-                slices.push(slice_start.elapsed().as_secs_f64() / n as f64);
-                slice_start = Instant::now();
-            }
-        }
-        if let Some(&c) = CHECKPOINTS.iter().find(|&&c| c == i) {
-            let cpu = (cpu_ns(start) - window_start) / 1e3 / window(c) as f64;
-            slices.sort_by(f64::total_cmp);
-            let median = slices[slices.len() / 2] * 1e6;
-            let records = learner.memory().records().len().max(1);
-            let per_record = rss_bytes().map(|r| (r - base).max(0.0) / records as f64);
-            println!(
-                "| {name} | {i} | {median:.1} | {cpu:.1} | {records} | {} |",
-                per_record.map_or("-".into(), |b| format!("{b:.0}"))
-            );
-        }
+        // The window: SLICES slices, the seconds per iteration of each.
+        let cpu_start = cpu_ns(start);
+        let per_slice = w / SLICES;
+        let mut slices: Vec<f64> = (0..SLICES)
+            .map(|_| {
+                let t = Instant::now();
+                for _ in 0..per_slice {
+                    learner.step().unwrap();
+                }
+                t.elapsed().as_secs_f64() / per_slice as f64
+            })
+            .collect();
+        done = c;
+        let cpu = (cpu_ns(start) - cpu_start) / 1e3 / w as f64;
+        slices.sort_by(f64::total_cmp);
+        let median = slices[SLICES / 2] * 1e6;
+        let records = learner.memory().records().len().max(1);
+        let per_record = rss_bytes().map(|r| (r - base).max(0.0) / records as f64);
+        println!(
+            "| {name} | {c} | {median:.1} | {cpu:.1} | {records} | {} |",
+            per_record.map_or("-".into(), |b| format!("{b:.0}"))
+        );
     }
 }
 
