@@ -24,10 +24,6 @@ use support::Scratch;
 
 const LEFT_ARM: &str = "configs/setups/left-arm.toml";
 const PHYSICAL: &str = "configs/setups/physical.toml";
-/// How far the physical arm may lag its reference here: with the controller, the driver and the
-/// learner on one core shared with other work, it lagged by 0.70 to 0.72 rad at every action
-/// (tests/physical.rs's fleet test too, on loopback), past tests/physical.rs's 0.7 rad.
-const PHYSICAL_DIVERGENCE_RAD: f64 = 1.5;
 const BROKER_PORT: u16 = 7447;
 const RELAY_PORT: u16 = 7500;
 /// How many teachers setup file `setup` has (its `[[teachers]]` tables): the broker's registry
@@ -381,11 +377,6 @@ fn across_hosts_a_learner_is_sgim_run_and_the_left_arm_transfers() {
     // table (a client of the broker across the link) and its agent, driving the arm over EGM.
     let ns = &f.net.host("physical").ns;
     let (egm, sim) = support::egm::fleet_files(&f.dir);
-    let text = std::fs::read_to_string(&egm).unwrap().replace(
-        &format!("divergence_rad = {}", support::egm::DIVERGENCE_RAD),
-        &format!("divergence_rad = {PHYSICAL_DIVERGENCE_RAD}"),
-    );
-    std::fs::write(&egm, text).unwrap();
     let ep = f.endpoint("physical");
     let table = [
         "table",
