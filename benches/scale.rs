@@ -114,6 +114,18 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// A client session of the shipped configuration, connected to the broker's router at `ep`.
+fn client(ep: &str) -> zenoh::Session {
+    fleet::session::open(
+        &root().join("configs/zenoh/client.json5"),
+        &Endpoints {
+            connect: vec![ep.to_string()],
+            ..Default::default()
+        },
+    )
+    .unwrap_or_else(|e| panic!("a client session to {ep}: {e}"))
+}
+
 fn in_root(p: &Path) -> PathBuf {
     if p.is_absolute() {
         p.to_path_buf()
@@ -629,14 +641,7 @@ fn measure(n: usize, setup: &Setup, trace: &Trace, a: &Args, scratch: &Path) -> 
     );
     let tpid = teacher.pid().to_string();
     // The broker routes to the teachers once each has announced itself.
-    let probe = fleet::session::open(
-        &root().join("configs/zenoh/client.json5"),
-        &Endpoints {
-            connect: vec![ep.clone()],
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let probe = client(&ep);
     let t = Instant::now();
     while fleet::launch::live_teachers(&probe)
         .unwrap_or_default()
@@ -788,14 +793,7 @@ fn fill(setup: &Setup, trace: &Trace, a: &Args, scratch: &Path) {
         &dir.join("broker.log"),
     );
     let bpid = broker.pid().to_string();
-    let session = fleet::session::open(
-        &root().join("configs/zenoh/client.json5"),
-        &Endpoints {
-            connect: vec![ep.clone()],
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let session = client(&ep);
     let records: Vec<ProcedureRecord> = trace
         .records
         .iter()

@@ -17,15 +17,6 @@ const ITERATIONS: usize = 10_000;
 const CHECKPOINT_EVERY: usize = 2000;
 const SEED: &str = "7";
 
-const FILES: [&str; 6] = [
-    "evaluation.csv",
-    "execution.csv",
-    "choices.csv",
-    "hierarchy.csv",
-    "routes.csv",
-    "action_sizes.csv",
-];
-
 /// How long a whole agent may take (a debug build on a loaded machine).
 const RUN: Duration = Duration::from_secs(300);
 
@@ -193,14 +184,11 @@ fn a_killed_agent_resumed_ends_as_an_uninterrupted_one_and_its_dataset_is_whole(
     // B resumed to its end.
     run_to_end("B-resumed", &dir, &resume(&b_args));
     assert!(!file.exists(), "a completed agent removes its checkpoint");
-    for f in FILES {
-        let x = std::fs::read(Path::new(&a_out).join(f)).unwrap();
-        let y = std::fs::read(Path::new(&b_out).join(f)).unwrap();
-        assert!(
-            x == y,
-            "{f}: the killed and resumed agent's differs from the uninterrupted one's"
-        );
-    }
+    support::same_results(
+        Path::new(&a_out),
+        Path::new(&b_out),
+        "the killed and resumed agent against the uninterrupted one",
+    );
     // Nothing is left to resume from.
     refused(
         &strs(&resume(&b_args)),

@@ -11,15 +11,6 @@ fn read(p: &str) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{p}: {e}"))
 }
 
-const FILES: [&str; 6] = [
-    "evaluation.csv",
-    "execution.csv",
-    "choices.csv",
-    "hierarchy.csv",
-    "routes.csv",
-    "action_sizes.csv",
-];
-
 #[test]
 fn a_run_writes_its_files_and_a_seed_fixes_them() {
     let s = Scratch::new("run");
@@ -48,10 +39,7 @@ fn a_run_writes_its_files_and_a_seed_fixes_them() {
         let v = args(out);
         ok(&sgim(&v.iter().map(String::as_str).collect::<Vec<_>>()));
     }
-    for f in FILES {
-        let (x, y) = (read(&format!("{a}/{f}")), read(&format!("{b}/{f}")));
-        assert_eq!(x, y, "{f} is byte-identical for the same seed");
-    }
+    support::same_results(Path::new(&a), Path::new(&b), "two runs of the same seed");
     assert!(
         read(&format!("{a}/evaluation.csv")).starts_with("algorithm,run,iteration,space,error\n")
     );
@@ -243,7 +231,7 @@ fn an_experiment_concatenates_its_runs() {
         1 + 2 * 2 * 3 * 2,
         "header, 2 algorithms x 2 runs x 3 evaluations x 2 rows"
     );
-    for f in FILES {
+    for f in support::RESULT_FILES {
         assert!(Path::new(&format!("{out}/{f}")).exists());
         assert!(Path::new(&format!("{out}/runs/GoalBabbling-1/{f}")).exists());
     }

@@ -9,15 +9,6 @@ use std::time::{Duration, Instant};
 use support::procs::Proc;
 use support::{ok, refused, sgim, Scratch};
 
-const FILES: [&str; 6] = [
-    "evaluation.csv",
-    "execution.csv",
-    "choices.csv",
-    "hierarchy.csv",
-    "routes.csv",
-    "action_sizes.csv",
-];
-
 fn args(out: &str) -> Vec<String> {
     [
         "run",
@@ -66,14 +57,6 @@ fn start_until_checkpoint(name: &str, dir: &Path, out: &str) -> Proc {
     p
 }
 
-fn same_files(a: &str, b: &str, what: &str) {
-    for f in FILES {
-        let x = std::fs::read(format!("{a}/{f}")).unwrap();
-        let y = std::fs::read(format!("{b}/{f}")).unwrap_or_else(|e| panic!("{b}/{f}: {e}"));
-        assert!(x == y, "{what}: {f} differs from the uninterrupted run's");
-    }
-}
-
 #[test]
 fn a_killed_run_resumed_ends_as_an_uninterrupted_one() {
     let s = Scratch::new("resume");
@@ -90,7 +73,11 @@ fn a_killed_run_resumed_ends_as_an_uninterrupted_one() {
     p.kill();
     assert!(Path::new(&killed).join("checkpoint.bin").exists());
     ok(&sgim(&["run", "--resume", &killed]));
-    same_files(&whole, &killed, "killed and resumed");
+    support::same_results(
+        Path::new(&whole),
+        Path::new(&killed),
+        "killed and resumed, against the uninterrupted run",
+    );
     assert!(!Path::new(&killed).join("checkpoint.bin").exists());
 
     // SIGTERM: the run stops after its iteration, checkpointed, and says how to go on.
@@ -131,5 +118,9 @@ fn a_killed_run_resumed_ends_as_an_uninterrupted_one() {
     let mut again = args(&stopped);
     again.extend(["--resume".to_string(), stopped.clone()]);
     ok(&sgim(&strs(&again)));
-    same_files(&whole, &stopped, "stopped and resumed");
+    support::same_results(
+        Path::new(&whole),
+        Path::new(&stopped),
+        "stopped and resumed, against the uninterrupted run",
+    );
 }

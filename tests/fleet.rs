@@ -82,17 +82,11 @@ fn the_local_fleet_learns_and_transfers_end_to_end() {
         "--out",
         &single,
     ]));
-    for f in [
-        "evaluation.csv",
-        "execution.csv",
-        "choices.csv",
-        "hierarchy.csv",
-        "routes.csv",
-    ] {
-        let a = std::fs::read(out.join("right").join(f)).unwrap();
-        let b = std::fs::read(dir.0.join("single").join(f)).unwrap();
-        assert!(a == b, "{f} differs between the fleet and one process");
-    }
+    support::same_results(
+        &out.join("right"),
+        &dir.0.join("single"),
+        "the fleet against one process",
+    );
     // The agents write what `sgim run` writes, run.mcap included.
     for f in ["evaluation.csv", "choices.csv", "hierarchy.csv", "run.mcap"] {
         assert!(out.join("left").join(f).is_file(), "{f}");

@@ -299,20 +299,11 @@ fn same_as_sgim_run(dir: &Scratch, learner: &str, seed: &str, iterations: &str, 
         "--out",
         &single,
     ]));
-    for f in [
-        "evaluation.csv",
-        "execution.csv",
-        "choices.csv",
-        "hierarchy.csv",
-        "routes.csv",
-    ] {
-        let a = std::fs::read(dir.0.join(learner).join(f)).unwrap();
-        let b = std::fs::read(dir.0.join("single").join(f)).unwrap();
-        assert!(
-            a == b,
-            "{f} differs between the fleet across hosts and one process"
-        );
-    }
+    support::same_results(
+        &dir.0.join(learner),
+        &dir.0.join("single"),
+        "the fleet across hosts against one process",
+    );
 }
 
 /// Every teacher reachable through a delayed, jittery link and nothing lost: the right arm's

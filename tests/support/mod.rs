@@ -9,8 +9,31 @@ pub mod proxy;
 pub mod relay;
 pub mod viewer;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+
+/// The files of a run's results that its seed fixes byte for byte: what `sgim run`, `sgim
+/// agent` and every run of `sgim experiment` write.
+pub const RESULT_FILES: [&str; 6] = [
+    "evaluation.csv",
+    "execution.csv",
+    "choices.csv",
+    "hierarchy.csv",
+    "routes.csv",
+    "action_sizes.csv",
+];
+
+/// Asserts that the runs in folders `a` and `b` have the same results, byte for byte; `what`
+/// names the comparison in the failure.
+pub fn same_results(a: &Path, b: &Path, what: &str) {
+    let read = |dir: &Path, f: &str| {
+        let p = dir.join(f);
+        std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+    };
+    for f in RESULT_FILES {
+        assert!(read(a, f) == read(b, f), "{what}: {f} differs");
+    }
+}
 
 /// Held by a test whose processes must keep real time (a controller at 250 Hz and a driver
 /// that refuses to drift from it): the tests of one binary otherwise run side by side and, on a
