@@ -8,7 +8,9 @@
 //! 1. a demonstration request through the broker: median, mean, p99, max over 5,000 back to back
 //!    and over 1,000 one per 2 ms (a learner's rate: the threads asleep between requests); and
 //!    straight to the teacher, for comparison, and the same path over plain TCP (the machine's
-//!    floor: [`plain_tcp`]), interleaved with them;
+//!    floor: [`plain_tcp`]), interleaved with them; and the learner asking its teacher directly,
+//!    with no router or broker: a peer session of the learner's dialing a teacher process in
+//!    zenoh's peer mode (on ordinary links, and on the low-latency transport);
 //! 2. the batch transfer of a 25,000-iteration dataset: records per second;
 //! 3. a learner in the fleet against the same learner in one process, same seed, 25,000
 //!    iterations (`SGIM_BENCH_ITERATIONS`), each run in a process started for it (as `sgim run`
@@ -29,7 +31,7 @@ mod plain_tcp;
 
 use agents::Testbench;
 use broker::{Broker, BrokerConfig};
-use common::wire::{keys, DemoRequest, Message};
+use common::wire::{keys, DemoRequest, Message, TeacherList};
 use common::{Setup, Space};
 use fleet::agent::AgentSpec;
 use fleet::dataset::{self, DatasetPublisher};
@@ -44,6 +46,7 @@ use std::process::{Command, Stdio};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+use zenoh::Wait;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -95,6 +98,33 @@ fn open_low_latency(ep: &str) -> zenoh::Session {
         },
     )
     .unwrap()
+}
+
+/// A peer session (zenoh's peer-to-peer mode: no router) listening on `listen` and dialing
+/// `connect`, both on 127.0.0.1 and nothing else (not the file's endpoints nor zenoh's default
+/// peer listener on every interface), with client.json5's other settings, multicast and gossip
+/// scouting off; on the low-latency transport if `low_latency` (as [`open_low_latency`]).
+fn open_peer(listen: &[String], connect: &[String], low_latency: bool) -> zenoh::Session {
+    let endpoints = |e: &[String]| {
+        assert!(e.iter().all(|e| e.starts_with("tcp/127.0.0.1:")), "{e:?}");
+        serde_json::to_string(e).unwrap()
+    };
+    let file = zenoh_dir().join("client.json5");
+    let mut c = fleet::session::config(&file, &Endpoints::default()).unwrap();
+    let mut set = vec![
+        ("mode", "\"peer\"".to_string()),
+        ("listen/endpoints", endpoints(listen)),
+        ("connect/endpoints", endpoints(connect)),
+        ("scouting/gossip/enabled", "false".into()),
+    ];
+    if low_latency {
+        set.push(("transport/unicast/lowlatency", "true".into()));
+        set.push(("transport/unicast/qos/enabled", "false".into()));
+    }
+    for (key, value) in set {
+        c.insert_json5(key, &value).unwrap();
+    }
+    zenoh::open(c).wait().unwrap()
 }
 
 /// This thread's CPU time (seconds), from /proc/thread-self/schedstat: what tells a fleet
@@ -178,17 +208,18 @@ fn serve(role: &str) {
                 .unwrap(),
             )
         }
-        "teachers" => {
+        "teachers" | "peer" | "peer-ll" => {
             let (_, setup) = simulation();
             let teachers = teachers::build_teachers(&setup).unwrap();
-            session = if std::env::var_os("SGIM_BENCH_TEACHER_LL").is_some() {
-                open_low_latency(&ep)
-            } else {
-                open("client.json5", vec![], vec![ep])
+            session = match role {
+                // No router: the learner's peer session dials this one.
+                "peer" | "peer-ll" => open_peer(&[ep], &[], role == "peer-ll"),
+                _ if std::env::var_os("SGIM_BENCH_TEACHER_LL").is_some() => open_low_latency(&ep),
+                _ => open("client.json5", vec![], vec![ep]),
             };
             Box::new(TeacherServer::start(&session, &setup.name, &teachers).unwrap())
         }
-        other => panic!("SGIM_BENCH_ROLE={other}: broker or teachers"),
+        other => panic!("SGIM_BENCH_ROLE={other}: broker, teachers, peer or peer-ll"),
     };
     println!("ready");
     let mut line = String::new();
@@ -369,6 +400,10 @@ enum Way {
     Teacher,
     /// The same path over plain TCP ([`plain_tcp`]).
     PlainTcp,
+    /// To the teacher's demo key on a teacher process of its own that the learner's peer session
+    /// dials: zenoh's peer-to-peer mode, no router, no broker (on the low-latency transport,
+    /// both sides, if `true`).
+    Peer(bool),
 }
 
 /// A free TCP port on 127.0.0.1.
@@ -431,10 +466,40 @@ fn main() {
         spawn_role("tcp-teachers", &tcp_addr, &scratch),
     ];
     let mut tcp = plain_tcp::Learner::connect(&tcp_addr).unwrap();
+    // The learner asking its teacher directly: a teacher process in zenoh's peer mode listening
+    // on a port of its own, dialed by a peer session of the learner's (one pair on ordinary
+    // links, one on the low-latency transport).
+    let peer_eps: [String; 2] = std::array::from_fn(|_| format!("tcp/127.0.0.1:{}", free_port()));
+    let peer_roles = [
+        spawn_role("peer", &peer_eps[0], &scratch),
+        spawn_role("peer-ll", &peer_eps[1], &scratch),
+    ];
+    let peers = [
+        open_peer(&[], &peer_eps[..1], false),
+        open_peer(&[], &peer_eps[1..], true),
+    ];
+    // Each peer answers once the teachers' queryables have reached the learner's session.
+    for peer in &peers {
+        let key = keys::teacher_info(&format!("{}.ActionTeacher1", setup.name)).unwrap();
+        let t = Instant::now();
+        while fleet::exchange::ask(
+            peer,
+            &key,
+            &Message::TeacherList(TeacherList { teachers: vec![] }),
+            Duration::from_millis(200),
+        )
+        .is_err()
+        {
+            assert!(t.elapsed() < Duration::from_secs(10), "no peer teacher");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
     let ways = [
         ("through the broker", Way::Broker),
         ("straight to the teacher", Way::Teacher),
         ("over plain TCP, same path", Way::PlainTcp),
+        ("direct, zenoh peer to peer", Way::Peer(false)),
+        ("direct, zenoh peer to peer, low-latency", Way::Peer(true)),
     ];
     // Back to back (the threads stay awake), then as a learner asks: one request per 2 ms of
     // work in between (about an SGIM-PB learner's rate), so that each finds the threads asleep.
@@ -472,9 +537,9 @@ fn main() {
                     std::hint::spin_loop();
                 }
                 let t = Instant::now();
-                let ask = |key: &str| {
+                let ask = |session: &zenoh::Session, key: &str| {
                     fleet::exchange::ask_polling(
-                        &requests,
+                        session,
                         key,
                         &m,
                         Duration::from_millis(200),
@@ -483,9 +548,13 @@ fn main() {
                     .unwrap()
                 };
                 let r = match way {
-                    Way::Broker => ask(&keys::broker_demo()),
-                    Way::Teacher => ask(&keys::teacher_demo(&fleet_name).unwrap()),
+                    Way::Broker => ask(&requests, &keys::broker_demo()),
+                    Way::Teacher => ask(&requests, &keys::teacher_demo(&fleet_name).unwrap()),
                     Way::PlainTcp => tcp.ask(&m, fleet::remote_teacher::DEMO_SPIN).unwrap(),
+                    Way::Peer(ll) => ask(
+                        &peers[*ll as usize],
+                        &keys::teacher_demo(&fleet_name).unwrap(),
+                    ),
                 };
                 let us = t.elapsed().as_secs_f64() * 1e6;
                 assert!(matches!(r, Message::DemoReply(_)), "{r:?}");
@@ -508,7 +577,7 @@ fn main() {
         }
     }
 
-    drop((tcp, tcp_roles));
+    drop((tcp, tcp_roles, peers, peer_roles));
     if std::env::var_os("SGIM_BENCH_ONLY_REQUESTS").is_some() {
         return;
     }
