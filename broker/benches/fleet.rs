@@ -10,7 +10,8 @@
 //!    straight to the teacher, for comparison, and the same path over plain TCP (the machine's
 //!    floor: [`plain_tcp`]), interleaved with them; and the learner asking its teacher directly,
 //!    with no router or broker: a peer session of the learner's dialing a teacher process in
-//!    zenoh's peer mode (on ordinary links, and on the low-latency transport);
+//!    zenoh's peer mode (on ordinary links, and on the low-latency transport), and over plain TCP
+//!    (two processes, two hops);
 //! 2. the batch transfer of a 25,000-iteration dataset: records per second;
 //! 3. a learner in the fleet against the same learner in one process, same seed, 25,000
 //!    iterations (`SGIM_BENCH_ITERATIONS`), each run in a process started for it (as `sgim run`
@@ -181,7 +182,11 @@ fn serve(role: &str) {
             _ => {
                 let (_, setup) = simulation();
                 let teachers = teachers::build_teachers(&setup).unwrap();
-                plain_tcp::serve_teachers(&ep, &setup.name, &teachers)
+                if tcp_role == "direct" {
+                    plain_tcp::serve_teachers_direct(&ep, &setup.name, &teachers)
+                } else {
+                    plain_tcp::serve_teachers(&ep, &setup.name, &teachers)
+                }
             }
         };
         match r {
@@ -404,6 +409,8 @@ enum Way {
     /// dials: zenoh's peer-to-peer mode, no router, no broker (on the low-latency transport,
     /// both sides, if `true`).
     Peer(bool),
+    /// Straight to a teacher process over plain TCP ([`plain_tcp::serve_teachers_direct`]).
+    DirectTcp,
 }
 
 /// A free TCP port on 127.0.0.1.
@@ -468,7 +475,7 @@ fn main() {
     let mut tcp = plain_tcp::Learner::connect(&tcp_addr).unwrap();
     // The learner asking its teacher directly: a teacher process in zenoh's peer mode listening
     // on a port of its own, dialed by a peer session of the learner's (one pair on ordinary
-    // links, one on the low-latency transport).
+    // links, one on the low-latency transport), and the same over plain TCP.
     let peer_eps: [String; 2] = std::array::from_fn(|_| format!("tcp/127.0.0.1:{}", free_port()));
     let peer_roles = [
         spawn_role("peer", &peer_eps[0], &scratch),
@@ -478,6 +485,9 @@ fn main() {
         open_peer(&[], &peer_eps[..1], false),
         open_peer(&[], &peer_eps[1..], true),
     ];
+    let direct_addr = format!("127.0.0.1:{}", free_port());
+    let direct_role = spawn_role("tcp-direct", &direct_addr, &scratch);
+    let mut direct = plain_tcp::Learner::connect(&direct_addr).unwrap();
     // Each peer answers once the teachers' queryables have reached the learner's session.
     for peer in &peers {
         let key = keys::teacher_info(&format!("{}.ActionTeacher1", setup.name)).unwrap();
@@ -500,6 +510,7 @@ fn main() {
         ("over plain TCP, same path", Way::PlainTcp),
         ("direct, zenoh peer to peer", Way::Peer(false)),
         ("direct, zenoh peer to peer, low-latency", Way::Peer(true)),
+        ("direct, plain TCP", Way::DirectTcp),
     ];
     // Back to back (the threads stay awake), then as a learner asks: one request per 2 ms of
     // work in between (about an SGIM-PB learner's rate), so that each finds the threads asleep.
@@ -555,6 +566,7 @@ fn main() {
                         &peers[*ll as usize],
                         &keys::teacher_demo(&fleet_name).unwrap(),
                     ),
+                    Way::DirectTcp => direct.ask(&m, fleet::remote_teacher::DEMO_SPIN).unwrap(),
                 };
                 let us = t.elapsed().as_secs_f64() * 1e6;
                 assert!(matches!(r, Message::DemoReply(_)), "{r:?}");
@@ -577,7 +589,7 @@ fn main() {
         }
     }
 
-    drop((tcp, tcp_roles, peers, peer_roles));
+    drop((tcp, tcp_roles, direct, direct_role, peers, peer_roles));
     if std::env::var_os("SGIM_BENCH_ONLY_REQUESTS").is_some() {
         return;
     }

@@ -5,6 +5,9 @@
 //! it does over zenoh. What is left between this and zenoh's figure is zenoh's own cost (its
 //! thread hand-offs in each process), not the machine's loopback and scheduler.
 //!
+//! Also the learner asking its teacher straight ([`serve_teachers_direct`]: two processes, two
+//! hops), the floor under the fleet bench's direct zenoh peer-to-peer figure.
+//!
 //! Frames: a u32 length (little endian), then the frame of common::wire. A connection opens with
 //! one byte saying who dials: `T` a teacher, `L` a learner.
 
@@ -79,8 +82,29 @@ pub fn serve_broker(addr: &str) -> io::Result<()> {
 /// The teachers' side: answers each request with the named teacher's demonstration. Prints
 /// `ready` once connected to the broker at `addr`.
 pub fn serve_teachers(addr: &str, setup: &str, teachers: &[Arc<dyn Teacher>]) -> io::Result<()> {
-    let mut s = dial(addr, b'T')?;
+    let s = dial(addr, b'T')?;
     println!("ready");
+    answer(s, setup, teachers)
+}
+
+/// The teachers' side with no broker: listens on `addr` (printing `ready` once it does) for one
+/// learner, which dials it as it dials the broker ([`Learner::connect`]), and answers it as
+/// [`serve_teachers`] does: two hops a request instead of four.
+pub fn serve_teachers_direct(
+    addr: &str,
+    setup: &str,
+    teachers: &[Arc<dyn Teacher>],
+) -> io::Result<()> {
+    let listener = TcpListener::bind(addr)?;
+    println!("ready");
+    let (mut s, _) = listener.accept()?;
+    s.set_nodelay(true)?;
+    s.read_exact(&mut [0u8])?;
+    answer(s, setup, teachers)
+}
+
+/// Answers the requests that come on `s` until its peer hangs up.
+fn answer(mut s: TcpStream, setup: &str, teachers: &[Arc<dyn Teacher>]) -> io::Result<()> {
     loop {
         let f = read_frame(&mut s)?;
         let Message::DemoRequest(r) = wire::decode(&f).map_err(io::Error::other)? else {
@@ -97,7 +121,7 @@ pub fn serve_teachers(addr: &str, setup: &str, teachers: &[Arc<dyn Teacher>]) ->
     }
 }
 
-/// A learner's connection to the plain-TCP broker.
+/// A learner's connection to the plain-TCP broker, or to a teacher ([`serve_teachers_direct`]).
 pub struct Learner(TcpStream);
 
 impl Learner {
