@@ -11,6 +11,10 @@
 //! Answers are a full sort's first k in (squared distance, insertion order): ties are broken by
 //! insertion order everywhere, so an answer depends on the points stored, never on the tree's
 //! shape. A query carries the k-th distance found so far and skips every subtree beyond it.
+//!
+//! A point may carry the length of its record: every node keeps the set of lengths under it,
+//! so that a search among one length's points, and M's search of least perf = d gamma^n
+//! (`perf_index.rs`), skip the subtrees that cannot hold their answer.
 
 use serde::ser::SerializeSeq;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
@@ -127,105 +131,280 @@ fn dist2<const K: usize>(p: &[f64; K], q: &[f64; K]) -> f64 {
     d
 }
 
-/// A node in 16 bytes, four to a cache line: a split's value and its two children (points with
-/// `p[dim] < value` below, the others above), or a leaf's number.
+/// The bit of a stored length in a node's set of lengths: lengths 1 to 31 each have theirs,
+/// longer ones share the last.
+fn len_bit(len: u32) -> u32 {
+    1 << (len.clamp(1, 32) - 1)
+}
+
+/// A node in 16 bytes, four to a cache line: a split's value and its children (points with
+/// `p[dim] < value` below, the others above, always next to each other), or a leaf's number
+/// and whether it is uniform (so that a search reads nothing of a leaf it skips); and the set of
+/// the lengths stored under it ([`len_bit`]), which M's search skips by.
 #[derive(Debug, Clone, Copy)]
 struct Node {
     value: f64,
-    /// The child below, or [`LEAF_TAG`] and a leaf's number.
+    /// A split's child below (the one above follows it) and its coordinate in bits 29 and 30;
+    /// or [`LEAF_TAG`], [`UNIFORM_TAG`] if uniform, and a leaf's number.
     below: u32,
-    /// The child above, the split's coordinate in the top two bits.
-    above: u32,
+    lens: u32,
 }
 
 const LEAF_TAG: u32 = 1 << 31;
-const DIM_SHIFT: u32 = 30;
+const UNIFORM_TAG: u32 = 1 << 30;
+const DIM_SHIFT: u32 = 29;
+const CHILD_MASK: u32 = (1 << DIM_SHIFT) - 1;
 
 impl Node {
-    fn leaf(l: u32) -> Self {
+    fn leaf(l: u32, uniform: bool, lens: u32) -> Self {
+        debug_assert!(l < UNIFORM_TAG, "over 2^30 leaves");
         Node {
             value: 0.0,
-            below: LEAF_TAG | l,
-            above: 0,
+            below: LEAF_TAG | if uniform { UNIFORM_TAG } else { 0 } | l,
+            lens,
         }
     }
 
-    fn split(dim: usize, value: f64, below: u32, above: u32) -> Self {
-        debug_assert!(above < 1 << DIM_SHIFT, "over 2^30 nodes");
+    fn split(dim: usize, value: f64, below: u32, lens: u32) -> Self {
+        debug_assert!(below < CHILD_MASK, "over 2^29 nodes");
         Node {
             value,
-            below,
-            above: above | (dim as u32) << DIM_SHIFT,
+            below: below | (dim as u32) << DIM_SHIFT,
+            lens,
         }
     }
 
     fn as_leaf(&self) -> Option<usize> {
-        (self.below & LEAF_TAG != 0).then_some((self.below & !LEAF_TAG) as usize)
+        (self.below & LEAF_TAG != 0).then_some((self.below & !(LEAF_TAG | UNIFORM_TAG)) as usize)
+    }
+
+    /// A leaf's: every point the same.
+    fn uniform(&self) -> bool {
+        self.below & UNIFORM_TAG != 0
     }
 
     fn dim(&self) -> usize {
-        (self.above >> DIM_SHIFT) as usize
+        (self.below >> DIM_SHIFT) as usize
+    }
+
+    fn below(&self) -> usize {
+        (self.below & CHILD_MASK) as usize
     }
 
     fn above(&self) -> usize {
-        (self.above & ((1 << DIM_SHIFT) - 1)) as usize
+        self.below() + 1
     }
 }
 
-/// A point and its insertion index.
+/// A point, its insertion index and the length of its record (1 where the index keeps none).
 #[derive(Debug, Clone, Copy)]
 struct Entry<const K: usize> {
     p: [f64; K],
     idx: u32,
+    len: u32,
 }
 
-/// A leaf's points inline (one leaf, a few cache lines in a row), in insertion order.
+/// A leaf's points inline (one leaf, a few cache lines in a row), in insertion order. A leaf
+/// whose points are all the same (its node says so) is never split, and its first k answer for
+/// all of it; its copies past [`LEAF`] are in `KdTree::spill[spill]`.
 #[derive(Debug, Clone, Copy)]
+#[repr(C)]
 struct Leaf<const K: usize> {
-    /// The box of its points: a query skips the leaf when even the box is too far.
-    lo: [f64; K],
-    hi: [f64; K],
     len: u32,
-    /// Every point the same: it is never split, and its first k answer for all of it. Its
-    /// copies past [`LEAF`] are `KdTree::spill[spill]`.
-    uniform: bool,
     spill: u32,
     entries: [Entry<K>; LEAF],
 }
 
 impl<const K: usize> Leaf<K> {
+    const EMPTY: Self = Leaf {
+        len: 0,
+        spill: u32::MAX,
+        entries: [Entry {
+            p: [0.0; K],
+            idx: 0,
+            len: 1,
+        }; LEAF],
+    };
+}
+
+/// A uniform leaf's copies: those past its first [`LEAF`], and every one by length, so that a
+/// search of one length offers its first k without reading the others.
+#[derive(Debug, Default)]
+struct Spill {
+    /// (insertion index, length) of the copies past the leaf's first [`LEAF`], in order.
+    more: Vec<(u32, u32)>,
+    /// Per length, the insertion indexes of every copy of that length, in order.
+    by_len: Vec<(u32, Vec<u32>)>,
+}
+
+impl Spill {
+    fn add(&mut self, idx: u32, len: u32) {
+        match self.by_len.iter_mut().find(|(l, _)| *l == len) {
+            Some((_, copies)) => copies.push(idx),
+            None => self.by_len.push((len, vec![idx])),
+        }
+    }
+
+    fn of_length(&self, len: u32) -> &[u32] {
+        (self.by_len.iter().find(|(l, _)| *l == len)).map_or(&[], |(_, copies)| copies)
+    }
+}
+
+/// The box of a set of points.
+#[derive(Debug, Clone, Copy)]
+struct Bounds<const K: usize> {
+    lo: [f64; K],
+    hi: [f64; K],
+}
+
+impl<const K: usize> Bounds<K> {
+    const EMPTY: Self = Bounds {
+        lo: [f64::INFINITY; K],
+        hi: [f64::NEG_INFINITY; K],
+    };
+
     fn widen(&mut self, p: &[f64; K]) {
         for ((lo, hi), v) in self.lo.iter_mut().zip(&mut self.hi).zip(p) {
             *lo = lo.min(*v);
             *hi = hi.max(*v);
         }
     }
+}
 
-    /// How far its box is from `q` along each coordinate (0 within): every point of the leaf is
-    /// at least that far along each, so at least the sum of their squares away.
+/// A leaf's box in single precision, rounded outwards so that it holds every point of the
+/// leaf: kept apart from the leaves, 16 or 32 bytes each, so that a search deciding to skip a
+/// leaf reads a few bytes and not the leaf's cache lines.
+#[derive(Debug, Clone, Copy)]
+struct LeafBox<const K: usize> {
+    lo: [f32; K],
+    hi: [f32; K],
+}
+
+/// The largest single-precision value no greater than `v`.
+fn f32_below(v: f64) -> f32 {
+    let f = v as f32;
+    if f as f64 > v {
+        f.next_down()
+    } else {
+        f
+    }
+}
+
+/// The least single-precision value no less than `v`.
+fn f32_above(v: f64) -> f32 {
+    let f = v as f32;
+    if (f as f64) < v {
+        f.next_up()
+    } else {
+        f
+    }
+}
+
+impl<const K: usize> LeafBox<K> {
+    const EMPTY: Self = LeafBox {
+        lo: [f32::INFINITY; K],
+        hi: [f32::NEG_INFINITY; K],
+    };
+
+    fn widen(&mut self, p: &[f64; K]) {
+        for ((lo, hi), &v) in self.lo.iter_mut().zip(&mut self.hi).zip(p) {
+            *lo = lo.min(f32_below(v));
+            *hi = hi.max(f32_above(v));
+        }
+    }
+
+    /// How far the box is from `q` along each coordinate (0 within): every point of the leaf is
+    /// at least that far along each (the box holds them all, and rounding is monotone), so at
+    /// least the sum of their squares away.
     fn offsets(&self, q: &[f64; K]) -> [f64; K] {
         std::array::from_fn(|j| {
-            if q[j] < self.lo[j] {
-                self.lo[j] - q[j]
-            } else if q[j] > self.hi[j] {
-                q[j] - self.hi[j]
+            let (lo, hi) = (self.lo[j] as f64, self.hi[j] as f64);
+            if q[j] < lo {
+                lo - q[j]
+            } else if q[j] > hi {
+                q[j] - hi
             } else {
                 0.0
             }
         })
     }
+}
 
-    const EMPTY: Self = Leaf {
-        lo: [f64::INFINITY; K],
-        hi: [f64::NEG_INFINITY; K],
-        len: 0,
-        uniform: false,
-        spill: u32::MAX,
-        entries: [Entry {
-            p: [0.0; K],
-            idx: 0,
-        }; LEAF],
-    };
+/// What M's search needs of the weights gamma^n: each stored length's, and the least of those
+/// from a length bit on (a lower bound for any record under a node whose lowest bit it is).
+#[derive(Debug)]
+pub(crate) struct Weights {
+    /// `of[n]` = gamma^n, computed as `gamma.powf(n as f64)`, for every n up to the longest
+    /// length stored.
+    of: Vec<f64>,
+    /// `from_bit[b]`: the least of `of[n]` over lengths n whose bit is b or higher.
+    from_bit: [f64; 32],
+}
+
+impl Weights {
+    pub(crate) fn new(gamma: f64, longest: u32) -> Self {
+        let of: Vec<f64> = (0..=longest.max(1)).map(|n| gamma.powf(n as f64)).collect();
+        let mut from_bit = [f64::INFINITY; 32];
+        for (n, &w) in of.iter().enumerate().skip(1) {
+            let b = n.min(32) - 1;
+            from_bit[b] = from_bit[b].min(w);
+        }
+        for b in (0..31).rev() {
+            from_bit[b] = from_bit[b].min(from_bit[b + 1]);
+        }
+        Weights { of, from_bit }
+    }
+}
+
+/// M's candidate: (perf, length, squared distance, insertion index), least first in that order.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PerfCandidate {
+    pub(crate) perf: f64,
+    pub(crate) len: u32,
+    pub(crate) dist2: f64,
+    pub(crate) idx: u32,
+}
+
+impl PerfCandidate {
+    fn less(&self, b: &PerfCandidate) -> bool {
+        (self.perf.total_cmp(&b.perf))
+            .then(self.len.cmp(&b.len))
+            .then(self.dist2.total_cmp(&b.dist2))
+            .then(self.idx.cmp(&b.idx))
+            .is_lt()
+    }
+}
+
+/// The state of M's search: the weights, the nearest distance of all (no record is nearer),
+/// and the least candidate so far.
+struct PerfSearch<'a> {
+    weights: &'a Weights,
+    d_min: f64,
+    best: PerfCandidate,
+}
+
+impl PerfSearch<'_> {
+    /// Whether nothing under a node of lengths `lens`, at least `d2` away, can beat the best:
+    /// every record there has a perf of at least the bound (its distance is at least the
+    /// cell's and d_min, its weight at least the least of its lengths'; rounding is monotone),
+    /// and on an equal perf only a shorter one would win.
+    fn beyond(&self, d2: f64, lens: u32) -> bool {
+        let bit = lens.trailing_zeros().min(31);
+        let bound = d2.sqrt().max(self.d_min) * self.weights.from_bit[bit as usize];
+        bound > self.best.perf || (bound == self.best.perf && bit + 1 > self.best.len)
+    }
+
+    fn offer(&mut self, dist2: f64, len: u32, idx: u32) {
+        let c = PerfCandidate {
+            perf: dist2.sqrt() * self.weights.of[len as usize],
+            len,
+            dist2,
+            idx,
+        };
+        if c.less(&self.best) {
+            self.best = c;
+        }
+    }
 }
 
 /// One index's tree, over points of K coordinates.
@@ -234,10 +413,12 @@ struct KdTree<const K: usize> {
     /// `nodes[0]` is the root.
     nodes: Vec<Node>,
     leaves: Vec<Leaf<K>>,
+    /// `boxes[l]`: leaf l's box.
+    boxes: Vec<LeafBox<K>>,
     /// Leaves emptied by a split, reused by the next.
     free: Vec<u32>,
-    /// The insertion indexes of uniform leaves' copies past their first [`LEAF`].
-    spill: Vec<Vec<u32>>,
+    /// The copies of uniform leaves.
+    spill: Vec<Spill>,
     /// Depth up to which the tree is left as it grew (a rebuild raises it if the points cannot
     /// be made shallower).
     floor: usize,
@@ -246,25 +427,29 @@ struct KdTree<const K: usize> {
 impl<const K: usize> KdTree<K> {
     fn new() -> Self {
         KdTree {
-            nodes: vec![Node::leaf(0)],
+            nodes: vec![Node::leaf(0, false, 0)],
             leaves: vec![Leaf::EMPTY],
+            boxes: vec![LeafBox::EMPTY],
             free: Vec::new(),
             spill: Vec::new(),
             floor: 0,
         }
     }
 
-    /// Adds point number `idx`; `all` gives every entry so far (this one last), for a rebuild.
-    fn insert(&mut self, p: [f64; K], idx: u32, all: impl Fn() -> Vec<Entry<K>>) {
+    /// Adds point number `idx`, of a record of length `len`; `all` gives every entry so far
+    /// (this one last), for a rebuild.
+    fn insert(&mut self, p: [f64; K], idx: u32, len: u32, all: impl Fn() -> Vec<Entry<K>>) {
+        let bit = len_bit(len);
         let mut node = 0;
         let mut depth = 0;
         let leaf = loop {
-            let n = self.nodes[node];
+            let n = &mut self.nodes[node];
+            n.lens |= bit;
             match n.as_leaf() {
                 Some(l) => break l,
                 None => {
                     node = if p[n.dim()] < n.value {
-                        n.below as usize
+                        n.below()
                     } else {
                         n.above()
                     };
@@ -273,25 +458,33 @@ impl<const K: usize> KdTree<K> {
             }
         };
         let l = &mut self.leaves[leaf];
-        if l.uniform && l.entries[0].p != p {
-            l.uniform = false;
+        let mut uniform = self.nodes[node].uniform();
+        if uniform && l.entries[0].p != p {
+            uniform = false;
+            self.nodes[node] = Node::leaf(leaf as u32, false, self.nodes[node].lens);
         }
-        let len = l.len as usize;
-        if len < LEAF {
-            l.entries[len] = Entry { p, idx };
+        let count = l.len as usize;
+        if count < LEAF {
+            l.entries[count] = Entry { p, idx, len };
             l.len += 1;
-            l.widen(&p);
-        } else if l.uniform {
-            self.spill[l.spill as usize].push(idx);
+            self.boxes[leaf].widen(&p);
+        } else if uniform {
+            let s = &mut self.spill[l.spill as usize];
+            s.more.push((idx, len));
+            s.add(idx, len);
         } else {
             // Full: split, with the copies it held if it was uniform, in insertion order.
             let mut entries = l.entries.to_vec();
             if l.spill != u32::MAX {
                 let first = entries[0].p;
                 let copies = std::mem::take(&mut self.spill[l.spill as usize]);
-                entries.extend(copies.into_iter().map(|idx| Entry { p: first, idx }));
+                entries.extend((copies.more.into_iter()).map(|(idx, len)| Entry {
+                    p: first,
+                    idx,
+                    len,
+                }));
             }
-            entries.push(Entry { p, idx });
+            entries.push(Entry { p, idx, len });
             self.free.push(leaf as u32);
             let (root, below) = self.build(entries);
             self.nodes[node] = root;
@@ -307,9 +500,10 @@ impl<const K: usize> KdTree<K> {
     fn rebuild(&mut self, entries: Vec<Entry<K>>) {
         self.nodes.clear();
         self.leaves.clear();
+        self.boxes.clear();
         self.free.clear();
         self.spill.clear();
-        self.nodes.push(Node::leaf(0));
+        self.nodes.push(Node::leaf(0, false, 0));
         let (root, depth) = self.build(entries);
         self.nodes[0] = root;
         // Points this tree cannot make shallower (long runs of one coordinate) must not be
@@ -320,29 +514,38 @@ impl<const K: usize> KdTree<K> {
     /// A new leaf holding `entries` (all the same point past [`LEAF`]).
     fn leaf(&mut self, entries: &[Entry<K>], uniform: bool) -> Node {
         let mut l = Leaf::EMPTY;
+        let mut b = LeafBox::EMPTY;
         let inline = entries.len().min(LEAF);
         l.entries[..inline].copy_from_slice(&entries[..inline]);
         l.len = inline as u32;
         for e in &entries[..inline] {
-            l.widen(&e.p);
+            b.widen(&e.p);
         }
-        l.uniform = uniform;
         if uniform {
             l.spill = self.spill.len() as u32;
-            self.spill
-                .push(entries[inline..].iter().map(|e| e.idx).collect());
+            let mut s = Spill {
+                more: (entries[inline..].iter()).map(|e| (e.idx, e.len)).collect(),
+                by_len: Vec::new(),
+            };
+            for e in entries {
+                s.add(e.idx, e.len);
+            }
+            self.spill.push(s);
         }
         let at = match self.free.pop() {
             Some(at) => {
                 self.leaves[at as usize] = l;
+                self.boxes[at as usize] = b;
                 at
             }
             None => {
                 self.leaves.push(l);
+                self.boxes.push(b);
                 (self.leaves.len() - 1) as u32
             }
         };
-        Node::leaf(at)
+        let lens = entries.iter().fold(0, |m, e| m | len_bit(e.len));
+        Node::leaf(at, uniform, lens)
     }
 
     /// A subtree over these entries (in insertion order, which each leaf keeps), and its depth.
@@ -350,7 +553,7 @@ impl<const K: usize> KdTree<K> {
         if entries.len() <= LEAF {
             return (self.leaf(&entries, false), 0);
         }
-        let mut cell = Leaf::EMPTY;
+        let mut cell = Bounds::EMPTY;
         for e in &entries {
             cell.widen(&e.p);
         }
@@ -373,42 +576,52 @@ impl<const K: usize> KdTree<K> {
                 .filter(|&v| v > lo[dim])
                 .fold(f64::INFINITY, f64::min);
         }
+        let lens = entries.iter().fold(0, |m, e| m | len_bit(e.len));
         let (below, above): (Vec<_>, Vec<_>) = entries.into_iter().partition(|e| e.p[dim] < value);
         let (b, db) = self.build(below);
         let (a, da) = self.build(above);
         self.nodes.push(b);
         self.nodes.push(a);
         let n = self.nodes.len() as u32;
-        (Node::split(dim, value, n - 2, n - 1), 1 + db.max(da))
+        (Node::split(dim, value, n - 2, lens), 1 + db.max(da))
     }
 
-    /// Offers `best` every point that can still be among its k.
-    fn search(&self, q: &[f64; K], best: &mut impl Collect) {
-        self.visit(0, q, [0.0; K], best);
+    /// Offers `best` every point that can still be among its k; of length `len` only, unless
+    /// `len` is 0.
+    fn search(&self, q: &[f64; K], len: u32, best: &mut impl Collect) {
+        self.visit(0, q, [0.0; K], len, best);
     }
 
     /// `off[j]`: how far the node's cell is from `q` along coordinate j (0 where `q` is within
     /// its range), so that every point of the cell is at least the sum of their squares away.
-    fn visit(&self, node: usize, q: &[f64; K], off: [f64; K], best: &mut impl Collect) {
+    fn visit(&self, node: usize, q: &[f64; K], off: [f64; K], len: u32, best: &mut impl Collect) {
         let n = self.nodes[node];
+        if len != 0 && n.lens & len_bit(len) == 0 {
+            return;
+        }
         if let Some(l) = n.as_leaf() {
-            let leaf = &self.leaves[l];
-            let len = leaf.len as usize;
-            if leaf.uniform {
+            if n.uniform() {
+                let leaf = &self.leaves[l];
                 let d = dist2(&leaf.entries[0].p, q);
                 if !best.beyond(d) {
-                    let inline = leaf.entries[..len].iter().map(|e| e.idx);
-                    let more = self.spill[leaf.spill as usize].iter().copied();
-                    best.offer_copies(d, inline.chain(more));
+                    let spill = &self.spill[leaf.spill as usize];
+                    if len == 0 {
+                        let inline = leaf.entries[..leaf.len as usize].iter().map(|e| e.idx);
+                        let more = spill.more.iter().map(|&(idx, _)| idx);
+                        best.offer_copies(d, inline.chain(more));
+                    } else {
+                        best.offer_copies(d, spill.of_length(len).iter().copied());
+                    }
                 }
                 return;
             }
-            if best.beyond(dist2(&leaf.offsets(q), &[0.0; K])) {
+            if best.beyond(dist2(&self.boxes[l].offsets(q), &[0.0; K])) {
                 return;
             }
-            for e in &leaf.entries[..len] {
+            let leaf = &self.leaves[l];
+            for e in &leaf.entries[..leaf.len as usize] {
                 let d = dist2(&e.p, q);
-                if !best.beyond(d) {
+                if !best.beyond(d) && (len == 0 || e.len == len) {
                     best.offer(d, e.idx);
                 }
             }
@@ -417,18 +630,58 @@ impl<const K: usize> KdTree<K> {
         let dim = n.dim();
         let t = q[dim] - n.value;
         let (near, far) = if t < 0.0 {
-            (n.below as usize, n.above())
+            (n.below(), n.above())
         } else {
-            (n.above(), n.below as usize)
+            (n.above(), n.below())
         };
-        self.visit(near, q, off, best);
+        self.visit(near, q, off, len, best);
         // The far cell is at least |t| away along `dim`. Its bound is summed as a point's
         // distance is, term for term no larger (rounding is monotone), so that no point is
         // skipped that could be offered.
         let mut far_off = off;
         far_off[dim] = t;
         if !best.beyond(dist2(&far_off, &[0.0; K])) {
-            self.visit(far, q, far_off, best);
+            self.visit(far, q, far_off, len, best);
+        }
+    }
+
+    /// M's search: the least candidate of [`PerfCandidate`]'s order, `s.best` being one already.
+    fn visit_perf(&self, node: usize, q: &[f64; K], off: [f64; K], s: &mut PerfSearch) {
+        let n = self.nodes[node];
+        if s.beyond(dist2(&off, &[0.0; K]), n.lens) {
+            return;
+        }
+        if let Some(l) = n.as_leaf() {
+            let leaf = &self.leaves[l];
+            if n.uniform() {
+                // Every copy is at one distance: of each length the first stored.
+                let d = dist2(&leaf.entries[0].p, q);
+                for (len, copies) in &self.spill[leaf.spill as usize].by_len {
+                    s.offer(d, *len, copies[0]);
+                }
+                return;
+            }
+            if s.beyond(dist2(&self.boxes[l].offsets(q), &[0.0; K]), n.lens) {
+                return;
+            }
+            for e in &leaf.entries[..leaf.len as usize] {
+                s.offer(dist2(&e.p, q), e.len, e.idx);
+            }
+            return;
+        }
+        let dim = n.dim();
+        let t = q[dim] - n.value;
+        let (near, far) = if t < 0.0 {
+            (n.below(), n.above())
+        } else {
+            (n.above(), n.below())
+        };
+        self.visit_perf(near, q, off, s);
+        let mut far_off = off;
+        far_off[dim] = t;
+        // This node's lengths hold the far child's: a first test before reading it.
+        if !s.beyond(dist2(&far_off, &[0.0; K]), n.lens) {
+            self.visit_perf(far, q, far_off, s);
         }
     }
 }
@@ -453,6 +706,10 @@ pub struct OutcomeIndex {
     dims: usize,
     points: Vec<[f64; 4]>,
     items: Vec<u32>,
+    /// Each point's record length (1 where the index is given none).
+    lens: Vec<u32>,
+    /// The longest of them.
+    longest: u32,
     tree: Tree,
     /// The last nearest-one query and its answer: a learner asks for its goal's nearest outcome
     /// several times in one iteration (the strategy's random probability, the search of M, the
@@ -491,6 +748,8 @@ impl OutcomeIndex {
             dims,
             points: Vec::new(),
             items: Vec::new(),
+            lens: Vec::new(),
+            longest: 0,
             tree,
             last_one: Cell::new(None),
         }
@@ -506,23 +765,98 @@ impl OutcomeIndex {
 
     /// Adds a point (normalised coordinates) carrying `item`.
     pub fn insert(&mut self, point: &[f64], item: u32) {
+        self.insert_of_length(point, item, 1);
+    }
+
+    /// Adds a point carrying `item`, of a record of length `len` (at least 1), which
+    /// [`Self::nearest_of_length`] and M's search ([`Self::least_perf`]) go by.
+    pub fn insert_of_length(&mut self, point: &[f64], item: u32, len: u32) {
+        let len = len.max(1);
         let mut p = [0.0; 4];
         p[..self.dims].copy_from_slice(&point[..self.dims]);
         let idx = self.points.len() as u32;
         self.points.push(p);
         self.items.push(item);
+        self.lens.push(len);
+        self.longest = self.longest.max(len);
         self.last_one.set(None);
-        let points = &self.points;
-        fn entries<const K: usize>(points: &[[f64; 4]]) -> Vec<Entry<K>> {
-            (points.iter().zip(0u32..))
-                .map(|(p, idx)| Entry { p: to_k(p), idx })
+        let (points, lens) = (&self.points, &self.lens);
+        fn entries<const K: usize>(points: &[[f64; 4]], lens: &[u32]) -> Vec<Entry<K>> {
+            (points.iter().zip(lens).zip(0u32..))
+                .map(|((p, &len), idx)| Entry {
+                    p: to_k(p),
+                    idx,
+                    len,
+                })
                 .collect()
         }
         match &mut self.tree {
-            Tree::D2(t) => t.insert(to_k(&p), idx, || entries(points)),
-            Tree::D3(t) => t.insert(to_k(&p), idx, || entries(points)),
-            Tree::D4(t) => t.insert(to_k(&p), idx, || entries(points)),
+            Tree::D2(t) => t.insert(to_k(&p), idx, len, || entries(points, lens)),
+            Tree::D3(t) => t.insert(to_k(&p), idx, len, || entries(points, lens)),
+            Tree::D4(t) => t.insert(to_k(&p), idx, len, || entries(points, lens)),
         }
+    }
+
+    /// The record length of point number `idx` (its insertion index).
+    pub fn len_at(&self, idx: usize) -> u32 {
+        self.lens[idx]
+    }
+
+    /// The longest record length stored (0 when empty).
+    pub fn longest(&self) -> u32 {
+        self.longest
+    }
+
+    /// The `k` nearest points of records of length `len` to `query`, nearest first; ties in
+    /// insertion order.
+    pub fn nearest_of_length(&self, query: &[f64], len: u32, k: usize) -> Vec<Neighbour> {
+        if k == 0 || len == 0 {
+            return Vec::new();
+        }
+        let mut best = Nearest::new(k);
+        self.search_of_length(query, len, &mut best);
+        self.neighbours(best)
+    }
+
+    /// M's search: the least (perf, length, squared distance, insertion index) of every point,
+    /// perf being the distance times `weights.of[length]`. `seed` is one of them (the nearest
+    /// point of all, whose distance `d_min` no point is under), so that most of the tree is
+    /// skipped from the start.
+    pub(crate) fn least_perf(
+        &self,
+        query: &[f64],
+        weights: &Weights,
+        d_min: f64,
+        seed: PerfCandidate,
+    ) -> PerfCandidate {
+        let mut q = [0.0; 4];
+        q[..self.dims].copy_from_slice(&query[..self.dims]);
+        let mut s = PerfSearch {
+            weights,
+            d_min,
+            best: seed,
+        };
+        match &self.tree {
+            Tree::D2(t) => t.visit_perf(0, &to_k(&q), [0.0; 2], &mut s),
+            Tree::D3(t) => t.visit_perf(0, &to_k(&q), [0.0; 3], &mut s),
+            Tree::D4(t) => t.visit_perf(0, &to_k(&q), [0.0; 4], &mut s),
+        }
+        s.best
+    }
+
+    /// The neighbour stored at insertion index `idx`, `dist2` away.
+    pub fn neighbour(&self, dist2: f64, idx: usize) -> Neighbour {
+        Neighbour {
+            dist2,
+            item: self.items[idx],
+            point: self.points[idx],
+        }
+    }
+
+    fn neighbours(&self, best: Nearest) -> Vec<Neighbour> {
+        (best.found.into_iter())
+            .map(|(d, idx)| self.neighbour(d, idx))
+            .collect()
     }
 
     /// The `k` nearest points to `query`, nearest first; ties in insertion order.
@@ -532,28 +866,26 @@ impl OutcomeIndex {
         }
         let mut best = Nearest::new(k);
         self.search(query, &mut best);
-        best.found
-            .into_iter()
-            .map(|(d, idx)| Neighbour {
-                dist2: d,
-                item: self.items[idx],
-                point: self.points[idx],
-            })
-            .collect()
+        self.neighbours(best)
     }
 
     /// Offers `best` every point that can be among its k, in any order: it keeps them in
     /// (distance, insertion index) order.
     fn search(&self, query: &[f64], best: &mut impl Collect) {
+        self.search_of_length(query, 0, best);
+    }
+
+    /// [`Self::search`] among the points of records of length `len` only (every point if 0).
+    fn search_of_length(&self, query: &[f64], len: u32, best: &mut impl Collect) {
         if self.points.is_empty() {
             return;
         }
         let mut q = [0.0; 4];
         q[..self.dims].copy_from_slice(&query[..self.dims]);
         match &self.tree {
-            Tree::D2(t) => t.search(&to_k(&q), best),
-            Tree::D3(t) => t.search(&to_k(&q), best),
-            Tree::D4(t) => t.search(&to_k(&q), best),
+            Tree::D2(t) => t.search(&to_k(&q), len, best),
+            Tree::D3(t) => t.search(&to_k(&q), len, best),
+            Tree::D4(t) => t.search(&to_k(&q), len, best),
         }
     }
 
@@ -687,6 +1019,28 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
+    /// The single-precision box of a leaf holds every one of its points, to the last bit: a
+    /// search skips the leaf only when even the box is too far.
+    #[test]
+    fn a_leaf_box_holds_its_points() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        for _ in 0..200 {
+            let points: Vec<[f64; 3]> = (0..LEAF)
+                .map(|_| std::array::from_fn(|_| rng.random_range(-2.0..2.0)))
+                .collect();
+            let mut b = LeafBox::EMPTY;
+            for p in &points {
+                b.widen(p);
+            }
+            for p in &points {
+                for j in 0..3 {
+                    assert!(b.lo[j] as f64 <= p[j] && p[j] <= b.hi[j] as f64, "{p:?}");
+                }
+                assert_eq!(b.offsets(p), [0.0; 3]);
+            }
+        }
+    }
+
     #[test]
     fn a_restored_index_answers_bit_for_bit() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
@@ -811,7 +1165,7 @@ mod tests {
             let node = t.nodes[n];
             match node.as_leaf() {
                 Some(_) => 0,
-                None => 1 + depth(t, node.below as usize).max(depth(t, node.above())),
+                None => 1 + depth(t, node.below()).max(depth(t, node.above())),
             }
         }
         let d = depth(t, 0);

@@ -105,8 +105,8 @@ impl<'de> Deserialize<'de> for ProcedureRecord {
 
 /// What a checkpoint keeps of a memory: everything but the bounds and gamma (the run's
 /// parameters) and the transferred dataset (given again at resume). The indexes are stored as
-/// their points and rebuilt by inserting them again ([`OutcomeIndex`]'s serde), the per-length
-/// ones from the records' lengths ([`PerfIndex::rebuild`]).
+/// their points and rebuilt by inserting them again with the records' lengths
+/// ([`PerfIndex::rebuild`]).
 #[derive(Serialize)]
 pub struct MemoryRef<'a> {
     actions: &'a [Action],

@@ -2,33 +2,31 @@
 //! every record of an outcome space, not among the k nearest by distance only.
 //!
 //! A record's perf grows with its distance d to the goal and with its length n, so a shorter
-//! record a little farther away can beat the nearest one. The records of a space are therefore
-//! indexed twice: once all together (for the nearest distance, which competence and evaluation
-//! use, and as a lower bound) and once per length. The best of length n is the nearest of that
-//! length. The nearest of all, of length L, is also the nearest of length L: it starts the walk
-//! as the best so far, and no longer length can beat it (valid since gamma >= 1), so that only
-//! the lengths shorter than L are searched (a search per length was most of a learner's
-//! queries: 50 of 63 an iteration at 250,000 iterations, counted before this). They are walked
-//! shortest first, and the walk stops as soon as even the nearest distance of all, d_min, could
-//! not beat the best so far at the next length n: d_min * gamma^n above its perf, or equal to it
-//! with the best no longer than n. While every record has one length (a learner of single
-//! primitives), that length's index would be the whole one, tree for tree, and is made only
-//! when a second length arrives.
+//! record a little farther away can beat the nearest one. The records of a space are indexed
+//! once, each point with its record's length, and every node of the tree knows the set of
+//! lengths under it. M's search starts from the nearest record of all (which competence and
+//! evaluation ask for anyway, so its path is in the cache): d_min, the distance under which no
+//! record lies, and a first perf to beat. It then walks the one tree and skips every node where
+//! even max(the node's distance, d_min) times the least weight of its lengths cannot beat the
+//! best so far, so that a length is only looked for as far away as it could still win. Until
+//! 2026-12 every length had a tree of its own besides the whole one, searched one after the
+//! other: every point was stored twice, and a goal's search went down as many trees (46
+//! searches an iteration at 250,000 iterations, most of them down trees whose nodes were not in
+//! the cache). The answers are the same: the least (perf, length, distance, order stored), as a
+//! brute force would find it.
 
-use crate::index::{Neighbour, OutcomeIndex};
+use crate::index::{Neighbour, OutcomeIndex, PerfCandidate, Weights};
+use std::cell::RefCell;
 
-/// One outcome space's records, as a whole and per length.
+/// One outcome space's records.
 #[derive(Debug)]
 pub struct PerfIndex {
     all: OutcomeIndex,
-    /// `by_length[n - 1]` holds the records of length n, once two lengths are stored.
-    by_length: Vec<OutcomeIndex>,
     /// Some(n) while every record stored has length n (a learner of single primitives, all
-    /// its life): that length's index would be `all` point for point, tree for tree, so it is
-    /// not kept twice. `by_length` is empty then.
-    one_length: Option<usize>,
-    /// The length of each record of `all`, in its insertion order.
-    lengths: Vec<u32>,
+    /// its life): the nearest record is then the one of least perf.
+    one_length: Option<u32>,
+    /// The weights of the last search, for its gamma and the longest length then stored.
+    weights: RefCell<Option<(u64, u32, Weights)>>,
 }
 
 /// The record of least perf found for a goal.
@@ -43,90 +41,31 @@ impl PerfIndex {
     pub fn new(dims: usize) -> Self {
         PerfIndex {
             all: OutcomeIndex::new(dims),
-            by_length: Vec::new(),
             one_length: None,
-            lengths: Vec::new(),
+            weights: RefCell::new(None),
         }
     }
 
-    /// Rebuilds the per-length trees of a restored index (a checkpoint keeps only `all`), in the
-    /// points' insertion order, so that every tree is the one the saved run had.
+    /// The index of a restored memory (a checkpoint keeps the points without their lengths):
+    /// the points inserted again in their order, with their lengths, make the tree the saved
+    /// run had.
     pub fn rebuild(all: OutcomeIndex, len_of: impl Fn(u32) -> usize) -> Self {
-        let (mut by_length, mut one_length) = (Vec::new(), None);
-        let mut lengths = Vec::with_capacity(all.len());
-        for (so_far, (point, item)) in all.entries().enumerate() {
-            let len = len_of(item);
-            lengths.push(stored_length(len));
-            Self::index_length(
-                &mut by_length,
-                &mut one_length,
-                &all,
-                so_far,
-                point,
-                item,
-                len,
-            );
+        let mut idx = PerfIndex::new(all.dims());
+        for (point, item) in all.entries() {
+            idx.insert(point, item, len_of(item));
         }
-        PerfIndex {
-            all,
-            by_length,
-            one_length,
-            lengths,
-        }
+        idx
     }
 
     /// Adds a record of length `len` at `point` (normalised coordinates).
     pub fn insert(&mut self, point: &[f64], item: u32, len: usize) {
-        let so_far = self.all.len();
-        let (by_length, one_length) = (&mut self.by_length, &mut self.one_length);
-        Self::index_length(by_length, one_length, &self.all, so_far, point, item, len);
-        self.all.insert(point, item);
-        self.lengths.push(stored_length(len));
-    }
-
-    /// The per-length part of an insertion, the records before it being the first `so_far` of
-    /// `all`.
-    fn index_length(
-        by_length: &mut Vec<OutcomeIndex>,
-        one_length: &mut Option<usize>,
-        all: &OutcomeIndex,
-        so_far: usize,
-        point: &[f64],
-        item: u32,
-        len: usize,
-    ) {
-        let len = stored_length(len) as usize;
-        let dims = all.dims();
-        match *one_length {
-            None if by_length.is_empty() => {
-                *one_length = Some(len);
-                return;
-            }
-            Some(n) if n == len => return,
-            Some(n) => {
-                // A second length: length n's index is made now, from the records so far,
-                // inserted in their order as it would have been all along.
-                let mut first = OutcomeIndex::new(dims);
-                for (p, i) in all.entries().take(so_far) {
-                    first.insert(p, i);
-                }
-                *Self::length_index(by_length, dims, n) = first;
-                *one_length = None;
-            }
-            None => {}
-        }
-        Self::length_index(by_length, dims, len).insert(point, item);
-    }
-
-    fn length_index(
-        by_length: &mut Vec<OutcomeIndex>,
-        dims: usize,
-        len: usize,
-    ) -> &mut OutcomeIndex {
-        while by_length.len() < len {
-            by_length.push(OutcomeIndex::new(dims));
-        }
-        &mut by_length[len - 1]
+        let len = stored_length(len);
+        self.one_length = match (self.one_length, self.all.is_empty()) {
+            (_, true) => Some(len),
+            (Some(n), false) if n == len => Some(n),
+            _ => None,
+        };
+        self.all.insert_of_length(point, item, len);
     }
 
     /// Every record, whatever its length.
@@ -149,13 +88,9 @@ impl PerfIndex {
 
     /// The `k` nearest records of length `len`, nearest first.
     pub fn nearest_of_length(&self, query: &[f64], len: usize, k: usize) -> Vec<Neighbour> {
-        match self.one_length {
-            Some(n) if n == len => self.all.nearest(query, k),
-            Some(_) => Vec::new(),
-            None => match len.checked_sub(1).and_then(|i| self.by_length.get(i)) {
-                Some(idx) => idx.nearest(query, k),
-                None => Vec::new(),
-            },
+        match u32::try_from(len) {
+            Ok(len) => self.all.nearest_of_length(query, len, k),
+            Err(_) => Vec::new(),
         }
     }
 
@@ -163,61 +98,39 @@ impl PerfIndex {
     /// nearer (two distances can round to one perf), then the earlier stored one.
     pub fn best(&self, query: &[f64], gamma: f64) -> Option<Best> {
         let (nearest, at) = self.all.nearest_one_at(query)?;
-        // Records of one length only: the walk would find the shorter lengths empty and take
-        // that length's nearest, which is all's.
-        if let Some(n) = self.one_length {
-            return Some(Best {
-                neighbour: nearest,
-                len: n,
-                perf: nearest.dist2.sqrt() * gamma.powf(n as f64),
-            });
-        }
+        let len = self.all.len_at(at);
         let d_min = nearest.dist2.sqrt();
-        // The nearest of all is the nearest of its length L (the first stored among equally
-        // near ones in both indexes, which store in the same order): what the walk would find
-        // at L. Past L nothing beats it (gamma >= 1), so the walk ends before L.
-        let (mut best, lengths) = if gamma >= 1.0 {
-            let len = self.lengths[at] as usize;
-            let seed = Best {
-                neighbour: nearest,
-                len,
-                perf: d_min * gamma.powf(len as f64),
-            };
-            (Some(seed), len - 1)
-        } else {
-            (None, self.by_length.len())
+        let seed = PerfCandidate {
+            perf: d_min * gamma.powf(len as f64),
+            len,
+            dist2: nearest.dist2,
+            idx: at as u32,
         };
-        for (i, idx) in self.by_length.iter().enumerate().take(lengths) {
-            let len = i + 1;
-            let weight = gamma.powf(len as f64);
-            if let Some(b) = &best {
-                // Nothing of this length or longer is nearer than d_min: it cannot have a lower
-                // perf than b, nor an equal one at a length shorter than b's.
-                let bound = d_min * weight;
-                if gamma >= 1.0 && (bound > b.perf || (bound == b.perf && b.len <= len)) {
-                    break;
-                }
+        // Records of one length only: the least perf is the least distance.
+        let found = if self.one_length.is_some() {
+            seed
+        } else {
+            let longest = self.all.longest();
+            let mut cache = self.weights.borrow_mut();
+            let fresh =
+                !matches!(&*cache, Some((g, l, _)) if *g == gamma.to_bits() && *l == longest);
+            if fresh {
+                *cache = Some((gamma.to_bits(), longest, Weights::new(gamma, longest)));
             }
-            if let Some(n) = idx.nearest_one(query) {
-                let perf = n.dist2.sqrt() * weight;
-                // On equal perf the shorter record: lengths are walked shortest first, and
-                // only the seed can be longer than the length walked.
-                if best.is_none_or(|b| perf < b.perf || (perf == b.perf && len < b.len)) {
-                    best = Some(Best {
-                        neighbour: n,
-                        len,
-                        perf,
-                    });
-                }
-            }
-        }
-        best
+            let (_, _, weights) = cache.as_ref().expect("just made");
+            self.all.least_perf(query, weights, d_min, seed)
+        };
+        Some(Best {
+            neighbour: self.all.neighbour(found.dist2, found.idx as usize),
+            len: found.len as usize,
+            perf: found.perf,
+        })
     }
 }
 
-/// A record's length as the index keeps it: the per-length indexes start at length 1.
+/// A record's length as the index keeps it: at least 1.
 fn stored_length(len: usize) -> u32 {
-    len.max(1) as u32
+    len.clamp(1, u32::MAX as usize) as u32
 }
 
 #[cfg(test)]
@@ -225,20 +138,29 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    /// M's search against brute force: random memories with many lengths and repeated points.
+    /// M's search against brute force: random memories with many lengths (some past the 31
+    /// that have a bit of their own) and repeated points, a few of them hundreds of times (leaves
+    /// of copies); and the nearest of one length too.
     #[test]
     fn the_best_perf_is_the_brute_force_minimum() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        for (dims, gamma) in [(2, 1.2f64), (3, 1.05), (4, 2.0), (2, 1.0)] {
+        for (dims, gamma) in [(2, 1.2f64), (3, 1.05), (4, 2.0), (2, 1.0), (3, 0.9)] {
             let mut idx = PerfIndex::new(dims);
             let mut records: Vec<(Vec<f64>, usize)> = Vec::new();
             for i in 0..2500u32 {
                 let p: Vec<f64> = if i % 4 == 0 && !records.is_empty() {
-                    records[rng.random_range(0..records.len())].0.clone()
+                    let among = if i % 8 == 0 { 3 } else { records.len() };
+                    records[rng.random_range(0..among.min(records.len()))]
+                        .0
+                        .clone()
                 } else {
                     (0..dims).map(|_| rng.random_range(0.0..1.0)).collect()
                 };
-                let len = rng.random_range(1..=12);
+                let len = if i % 13 == 0 {
+                    rng.random_range(29..=40)
+                } else {
+                    rng.random_range(1..=12)
+                };
                 idx.insert(&p, i, len);
                 records.push((p, len));
                 if i % 53 == 0 || i % 59 == 0 {
@@ -271,6 +193,20 @@ mod tests {
                     );
                     let (p, _) = &records[got.neighbour.item as usize];
                     assert_eq!(&p[..], &got.neighbour.point[..dims]);
+                    // The 5 nearest of one length, by brute force: (squared distance, order).
+                    let len = [1, 2, 7, 12, 30, 35][rng.random_range(0..6)];
+                    let mut want: Vec<(f64, u32)> = (records.iter().zip(0u32..))
+                        .filter(|((_, n), _)| *n == len)
+                        .map(|((p, _), item)| {
+                            (p.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum(), item)
+                        })
+                        .collect();
+                    want.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                    want.truncate(5);
+                    let got: Vec<(f64, u32)> = (idx.nearest_of_length(&q, len, 5).iter())
+                        .map(|n| (n.dist2, n.item))
+                        .collect();
+                    assert_eq!(got, want, "dims {dims}, length {len}");
                 }
             }
             let rebuilt =
