@@ -4,7 +4,7 @@
 //! setup and goal babbling on the planar arm. No evaluation, no record: the learner's own steps
 //! only.
 //!
-//!     cargo bench -p runner --bench growth [-- --max N] [--only sgim-pb|goal-babbling]
+//!     cargo bench -p runner --bench growth [-- --max N] [--only sgim-pb|goal-babbling] [--paired-only]
 //!
 //! Two figures per window, since this machine is shared:
 //! - the median over 25 slices of the window of the wall time per iteration: a slice during
@@ -17,6 +17,18 @@
 //! A tenth (2,500 iterations before 25,000, 25,000 before 250,000) averages over the
 //! strategies' mix as it is at that point. Other tenants still slow the memory: run on one core
 //! (`taskset -c 0`), and compare two versions side by side. Prints a table.
+//!
+//! Then the ratio of issue 19's third target, side by side: this machine's speed drifts by a
+//! third within minutes, more than the ratio's margin, and the windows of one run are minutes
+//! apart. So two learners of the same seed are grown in one process, one to the start of the
+//! window before 25,000 and one to the start of the window before 250,000, and their windows are
+//! run in alternate slices ([`PAIRS`] each, a tenth of a second or more; which one goes first
+//! alternates too), each slice timed by the thread's CPU clock. Printed: each pair's ratio (the
+//! large learner's cost an iteration over the small one's) and the ratio of the sums. Its
+//! bias: the small learner's slice starts with its memory out of the cache after the large one's
+//! ran (about 2 ms to read back 20 MB, against slices of 60 ms or more), which makes the ratio
+//! look a little smaller than it is; the large learner's memory is mostly out of the cache
+//! anyway. `-- --paired-only` prints only this.
 
 use agents::{AlgorithmConfig, Learner};
 use common::Setup;
@@ -32,6 +44,10 @@ const CHECKPOINTS: [usize; 5] = [1_000, 10_000, 25_000, 100_000, 250_000];
 const WINDOW_FRACTION: usize = 10;
 /// Slices of a window whose median is the first figure.
 const SLICES: usize = 25;
+/// The side-by-side ratio: the cost at PAIRED.1 iterations over the cost at PAIRED.0, their
+/// windows (the tenth before each) cut into PAIRS slices each, alternated.
+const PAIRED: (usize, usize) = (25_000, 250_000);
+const PAIRS: usize = 5;
 
 /// Checkpoint `c`'s window: its last tenth of iterations, at least 1,000 (but not past the start).
 const fn window(c: usize) -> usize {
@@ -126,6 +142,48 @@ fn grow(name: &str, setup: &str, algorithm: &str, max: usize) {
     }
 }
 
+/// The ratio of issue 19's third target, side by side (the crate doc): the cost of an iteration
+/// in the window before `large` over the cost in the window before `small`.
+fn paired(name: &str, setup: &str, algorithm: &str, (small, large): (usize, usize)) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let setup = Setup::load(&root.join(setup)).unwrap();
+    let teachers = teachers::build_teachers(&setup).unwrap();
+    let algorithm = AlgorithmConfig::shipped(algorithm).unwrap();
+    let start = Instant::now();
+    let grown = |to: usize| {
+        let mut learner =
+            Learner::new(setup.world().clone(), algorithm.clone(), &teachers, None, 1).unwrap();
+        for _ in 0..to - to / WINDOW_FRACTION {
+            learner.step().unwrap();
+        }
+        learner
+    };
+    let mut learners = [grown(small), grown(large)];
+    let slices = [small, large].map(|c| c / WINDOW_FRACTION / PAIRS);
+    let mut cpu = [[0.0; PAIRS]; 2];
+    for pair in 0..PAIRS {
+        let order = if pair % 2 == 0 { [0, 1] } else { [1, 0] };
+        for which in order {
+            let t = cpu_ns(start);
+            for _ in 0..slices[which] {
+                learners[which].step().unwrap();
+            }
+            cpu[which][pair] = (cpu_ns(start) - t) / 1e3 / slices[which] as f64;
+        }
+    }
+    let ratios: Vec<String> = (0..PAIRS)
+        .map(|p| format!("{:.2}", cpu[1][p] / cpu[0][p]))
+        .collect();
+    let mean = |w: &[f64; PAIRS]| w.iter().sum::<f64>() / PAIRS as f64;
+    println!(
+        "| {name} | {small} and {large}, side by side | {:.1} and {:.1} | {} | {:.2} |",
+        mean(&cpu[0]),
+        mean(&cpu[1]),
+        ratios.join(" / "),
+        mean(&cpu[1]) / mean(&cpu[0])
+    );
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let value = |flag: &str| args.windows(2).find(|w| w[0] == flag).map(|w| w[1].clone());
@@ -140,10 +198,13 @@ fn main() {
     );
     let only = value("--only");
     let child = args.iter().any(|a| a == "--child");
-    if !child {
-        println!("| learner | iterations | us per iteration (median of slices) | us per iteration (CPU time) | records | resident bytes per record |");
-        println!("|---|---|---|---|---|---|");
-    }
+    let paired_only = args.iter().any(|a| a == "--paired-only");
+    // The side-by-side figure's two points: issue 19's, or a hundredth of them in a smoke run.
+    let pair = if max == 250_000 {
+        PAIRED
+    } else {
+        (PAIRED.0 / 100, PAIRED.1 / 100)
+    };
     let runs = [
         ("sgim-pb", "configs/setups/simulation.toml", "SGIM-PB"),
         (
@@ -152,21 +213,45 @@ fn main() {
             "GoalBabbling",
         ),
     ];
-    for (name, setup, algorithm) in runs {
-        match &only {
-            Some(o) if o == name => grow(name, setup, algorithm, max),
-            Some(_) => {}
-            // Each learner in a process of its own: memory freed by one would otherwise count
-            // as resident for the next.
-            None => {
-                let ok = std::process::Command::new(std::env::current_exe().unwrap())
-                    .args(&args[1..])
-                    .args(["--only", name, "--child"])
-                    .status()
-                    .unwrap()
-                    .success();
-                assert!(ok, "{name} failed");
-            }
+    if child {
+        // One learner's figure, in a process of its own: memory freed by another learner would
+        // otherwise count as resident for this one.
+        let (name, setup, algorithm) = runs
+            .into_iter()
+            .find(|r| only.as_deref() == Some(r.0))
+            .expect("--child with --only sgim-pb|goal-babbling");
+        if paired_only {
+            paired(name, setup, algorithm, pair);
+        } else {
+            grow(name, setup, algorithm, max);
         }
+        return;
+    }
+    let selected = || {
+        runs.iter()
+            .filter(|r| only.as_ref().is_none_or(|o| o == r.0))
+    };
+    let run_child = |name: &str, extra: &[&str]| {
+        let ok = std::process::Command::new(std::env::current_exe().unwrap())
+            .args(&args[1..])
+            .args(["--only", name, "--child"])
+            .args(extra)
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "{name} failed");
+    };
+    if !paired_only {
+        println!("| learner | iterations | us per iteration (median of slices) | us per iteration (CPU time) | records | resident bytes per record |");
+        println!("|---|---|---|---|---|---|");
+        for (name, ..) in selected() {
+            run_child(name, &[]);
+        }
+        println!();
+    }
+    println!("| learner | iterations | us per iteration (CPU time, mean of the slices) | ratio of each pair | ratio |");
+    println!("|---|---|---|---|---|");
+    for (name, ..) in selected() {
+        run_child(name, &["--paired-only"]);
     }
 }
