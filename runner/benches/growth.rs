@@ -160,27 +160,29 @@ fn paired(name: &str, setup: &str, algorithm: &str, (small, large): (usize, usiz
     };
     let mut learners = [grown(small), grown(large)];
     let slices = [small, large].map(|c| c / WINDOW_FRACTION / PAIRS);
-    let mut cpu = [[0.0; PAIRS]; 2];
-    for pair in 0..PAIRS {
-        let order = if pair % 2 == 0 { [0, 1] } else { [1, 0] };
-        for which in order {
-            let t = cpu_ns(start);
-            for _ in 0..slices[which] {
-                learners[which].step().unwrap();
+    // Each pair's us an iteration, [small, large].
+    let cpu: Vec<[f64; 2]> = (0..PAIRS)
+        .map(|pair| {
+            let mut us = [0.0; 2];
+            let order = if pair % 2 == 0 { [0, 1] } else { [1, 0] };
+            for which in order {
+                let t = cpu_ns(start);
+                for _ in 0..slices[which] {
+                    learners[which].step().unwrap();
+                }
+                us[which] = (cpu_ns(start) - t) / 1e3 / slices[which] as f64;
             }
-            cpu[which][pair] = (cpu_ns(start) - t) / 1e3 / slices[which] as f64;
-        }
-    }
-    let ratios: Vec<String> = (0..PAIRS)
-        .map(|p| format!("{:.2}", cpu[1][p] / cpu[0][p]))
+            us
+        })
         .collect();
-    let mean = |w: &[f64; PAIRS]| w.iter().sum::<f64>() / PAIRS as f64;
+    let ratios: Vec<String> = cpu.iter().map(|[s, l]| format!("{:.2}", l / s)).collect();
+    let mean = |which: usize| cpu.iter().map(|p| p[which]).sum::<f64>() / PAIRS as f64;
     println!(
         "| {name} | {small} and {large}, side by side | {:.1} and {:.1} | {} | {:.2} |",
-        mean(&cpu[0]),
-        mean(&cpu[1]),
+        mean(0),
+        mean(1),
         ratios.join(" / "),
-        mean(&cpu[1]) / mean(&cpu[0])
+        mean(1) / mean(0)
     );
 }
 
