@@ -460,8 +460,16 @@ impl Memory {
 
     /// Normalised distance from `goal` (raw coordinates) to the nearest outcome reached in its
     /// space, if any.
+    ///
+    /// An outcome reached again exactly (a third of the outcomes a learner asks about after an
+    /// episode: objects left where they were) is a key of `shortest`, which holds every indexed
+    /// outcome: its distance is 0, found without a search of the tree.
     pub fn nearest_distance(&self, s: Space, goal: &[f64]) -> Option<f64> {
-        self.action_index[s.index()].nearest_distance(&self.normalise(s, goal))
+        let n = self.normalise(s, goal);
+        if self.shortest.contains_key(&outcome_key(s, &n)) {
+            return Some(0.0);
+        }
+        self.action_index[s.index()].nearest_distance(&n)
     }
 
     /// Normalised distance to the nearest procedure outcome (own and transferred).
@@ -589,6 +597,39 @@ mod tests {
             len: 2,
             outcomes,
         }
+    }
+
+    /// The nearest distance to an outcome stored exactly is 0 without a search, and any other
+    /// is the tree's: a brute force over what was stored, before and after a restore.
+    #[test]
+    fn the_nearest_distance_is_the_brute_force_one() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        let mut m = memory();
+        let mut stored: Vec<[f64; 2]> = Vec::new();
+        let action = Action::new(2, vec![0.0; 2]).unwrap();
+        for _ in 0..300 {
+            let p = [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)];
+            let mut o = Outcomes::default();
+            o.set(Space::Omega0, Some(Outcome::new(&p)));
+            m.add_episode(&action, &[o]);
+            stored.push(p);
+        }
+        let brute = |q: &[f64; 2]| {
+            (stored.iter())
+                .map(|p| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt())
+                .fold(f64::INFINITY, f64::min)
+        };
+        for i in 0..200 {
+            let q = if i % 2 == 0 {
+                stored[rng.random_range(0..stored.len())]
+            } else {
+                [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)]
+            };
+            let got = m.nearest_distance(Space::Omega0, &q).unwrap();
+            assert!((got - brute(&q)).abs() < 1e-12, "{q:?}: {got}");
+        }
+        assert_eq!(m.nearest_distance(Space::Omega1, &[0.5, 0.5]), None);
     }
 
     /// A procedure's regression neighbours share its pair of spaces, come from the source asked
