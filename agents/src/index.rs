@@ -366,6 +366,14 @@ pub(crate) struct PerfCandidate {
 }
 
 impl PerfCandidate {
+    /// Worse than any point: an infinite perf (a point is at a finite distance).
+    const NONE: Self = PerfCandidate {
+        perf: f64::INFINITY,
+        len: u32::MAX,
+        dist2: f64::INFINITY,
+        idx: u32::MAX,
+    };
+
     fn less(&self, b: &PerfCandidate) -> bool {
         (self.perf.total_cmp(&b.perf))
             .then(self.len.cmp(&b.len))
@@ -827,21 +835,21 @@ impl OutcomeIndex {
         query: &[f64],
         weights: &Weights,
         d_min: f64,
-        seed: PerfCandidate,
-    ) -> PerfCandidate {
+        seed: Option<PerfCandidate>,
+    ) -> Option<PerfCandidate> {
         let mut q = [0.0; 4];
         q[..self.dims].copy_from_slice(&query[..self.dims]);
         let mut s = PerfSearch {
             weights,
             d_min,
-            best: seed,
+            best: seed.unwrap_or(PerfCandidate::NONE),
         };
         match &self.tree {
             Tree::D2(t) => t.visit_perf(0, &to_k(&q), [0.0; 2], &mut s),
             Tree::D3(t) => t.visit_perf(0, &to_k(&q), [0.0; 3], &mut s),
             Tree::D4(t) => t.visit_perf(0, &to_k(&q), [0.0; 4], &mut s),
         }
-        s.best
+        (s.best.idx != PerfCandidate::NONE.idx).then_some(s.best)
     }
 
     /// The neighbour stored at insertion index `idx`, `dist2` away.
@@ -917,6 +925,19 @@ impl OutcomeIndex {
             };
             (n, idx)
         })
+    }
+
+    /// [`Self::nearest_one_at`] if it is the last nearest-one query's answer (no search):
+    /// `Some(None)` for an empty index.
+    pub fn remembered_nearest_at(&self, query: &[f64]) -> Option<Option<(Neighbour, usize)>> {
+        let mut q = [0.0; 4];
+        q[..self.dims].copy_from_slice(&query[..self.dims]);
+        match self.last_one.get() {
+            Some((last, found)) if last == q => {
+                Some(found.map(|(d, idx)| (self.neighbour(d, idx), idx)))
+            }
+            _ => None,
+        }
     }
 
     /// Distance (not squared) to the nearest point, if any.

@@ -4,11 +4,14 @@
 //! A record's perf grows with its distance d to the goal and with its length n, so a shorter
 //! record a little farther away can beat the nearest one. The records of a space are indexed
 //! once, each point with its record's length, and every node of the tree knows the set of
-//! lengths under it. M's search starts from the nearest record of all (which competence and
-//! evaluation ask for anyway, so its path is in the cache): d_min, the distance under which no
-//! record lies, and a first perf to beat. It then walks the one tree and skips every node where
-//! even max(the node's distance, d_min) times the least weight of its lengths cannot beat the
-//! best so far, so that a length is only looked for as far away as it could still win. Until
+//! lengths under it. M's search walks the one tree, nearer cells first, and skips every node
+//! where even its distance times the least weight of its lengths cannot beat the best so far,
+//! so that a length is only looked for as far away as it could still win. When the index still
+//! remembers the goal's nearest record (the strategy asked for it just before), the walk starts
+//! from it: a first perf to beat, and d_min, a distance under which no record lies (the bound
+//! is then max(the node's distance, d_min)). A search for the nearest first, when it was not
+//! remembered, cost more than it saved: 744 node visits an iteration at 250,000 iterations
+//! (the nearest searches and the walks) against 532 without it. Until
 //! 2026-12 every length had a tree of its own besides the whole one, searched one after the
 //! other: every point was stored twice, and a goal's search went down as many trees (46
 //! searches an iteration at 250,000 iterations, most of them down trees whose nodes were not in
@@ -97,19 +100,28 @@ impl PerfIndex {
     /// The record of least perf = d * gamma^len, exactly; on a tie the shorter one, then the
     /// nearer (two distances can round to one perf), then the earlier stored one.
     pub fn best(&self, query: &[f64], gamma: f64) -> Option<Best> {
-        let (nearest, at) = self.all.nearest_one_at(query)?;
-        let len = self.all.len_at(at);
-        let d_min = nearest.dist2.sqrt();
-        let seed = PerfCandidate {
-            perf: d_min * gamma.powf(len as f64),
-            len,
-            dist2: nearest.dist2,
-            idx: at as u32,
+        let seed = |(nearest, at): (Neighbour, usize)| {
+            let len = self.all.len_at(at);
+            let perf = nearest.dist2.sqrt() * gamma.powf(len as f64);
+            PerfCandidate {
+                perf,
+                len,
+                dist2: nearest.dist2,
+                idx: at as u32,
+            }
         };
         // Records of one length only: the least perf is the least distance.
         let found = if self.one_length.is_some() {
-            seed
+            seed(self.all.nearest_one_at(query)?)
         } else {
+            // The nearest record, if the index still knows it (the strategy asked for it):
+            // a first perf to beat and a distance under which no record lies. Otherwise the
+            // walk finds its own (a search for the nearest first cost more than it saved).
+            let (seed, d_min) = match self.all.remembered_nearest_at(query) {
+                Some(None) => return None,
+                Some(Some(n)) => (Some(seed(n)), n.0.dist2.sqrt()),
+                None => (None, 0.0),
+            };
             let longest = self.all.longest();
             let mut cache = self.weights.borrow_mut();
             let fresh =
@@ -118,7 +130,7 @@ impl PerfIndex {
                 *cache = Some((gamma.to_bits(), longest, Weights::new(gamma, longest)));
             }
             let (_, _, weights) = cache.as_ref().expect("just made");
-            self.all.least_perf(query, weights, d_min, seed)
+            self.all.least_perf(query, weights, d_min, seed)?
         };
         Some(Best {
             neighbour: self.all.neighbour(found.dist2, found.idx as usize),
@@ -191,6 +203,9 @@ mod tests {
                         "dims {dims}, gamma {gamma}: {} vs {want}",
                         got.perf
                     );
+                    // Once the nearest was asked, the walk starts from it: the same answer.
+                    idx.all.nearest_one(&q);
+                    assert_eq!(idx.best(&q, gamma), Some(got));
                     let (p, _) = &records[got.neighbour.item as usize];
                     assert_eq!(&p[..], &got.neighbour.point[..dims]);
                     // The 5 nearest of one length, by brute force: (squared distance, order).
