@@ -25,10 +25,13 @@
 //! run in alternate slices ([`PAIRS`] each, a tenth of a second or more; which one goes first
 //! alternates too), each slice timed by the thread's CPU clock. Printed: each pair's ratio (the
 //! large learner's cost an iteration over the small one's) and the ratio of the sums. Its
-//! bias: the small learner's slice starts with its memory out of the cache after the large one's
-//! ran (about 2 ms to read back 20 MB, against slices of 60 ms or more), which makes the ratio
-//! look a little smaller than it is; the large learner's memory is mostly out of the cache
-//! anyway. `-- --paired-only` prints only this.
+//! bias: a slice starts with its learner's memory out of the cache after the other one ran.
+//! Measured once in blocks of 50 iterations, the first block after a switch cost the small
+//! learner about 20 % more than its others, that is a few per cent of its slice of 500, which
+//! makes the ratio look a little smaller than it is (the large learner's memory is mostly out
+//! of the cache anyway). Two blocks of one slice differ by more than that: iterations differ
+//! (a tree rebuilt, a region split), and so does the machine. `-- --paired-only` prints only
+//! this.
 
 use agents::{AlgorithmConfig, Learner};
 use common::Setup;
