@@ -205,7 +205,7 @@ fn main() {
     let child = args.iter().any(|a| a == "--child");
     let paired_only = args.iter().any(|a| a == "--paired-only");
     // The side-by-side figure's two points: issue 19's, or a hundredth of them in a smoke run.
-    let pair = if max == 250_000 {
+    let pair = if bench {
         PAIRED
     } else {
         (PAIRED.0 / 100, PAIRED.1 / 100)
