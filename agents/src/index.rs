@@ -194,6 +194,18 @@ impl Node {
     fn above(&self) -> usize {
         self.below() + 1
     }
+
+    /// A split's coordinate, `q`'s offset from its value along it, and its children on `q`'s
+    /// side and on the other.
+    fn sides<const K: usize>(&self, q: &[f64; K]) -> (usize, f64, usize, usize) {
+        let dim = self.dim();
+        let t = q[dim] - self.value;
+        if t < 0.0 {
+            (dim, t, self.below(), self.above())
+        } else {
+            (dim, t, self.above(), self.below())
+        }
+    }
 }
 
 /// A point, its insertion index and the length of its record (1 where the index keeps none).
@@ -635,13 +647,7 @@ impl<const K: usize> KdTree<K> {
             }
             return;
         }
-        let dim = n.dim();
-        let t = q[dim] - n.value;
-        let (near, far) = if t < 0.0 {
-            (n.below(), n.above())
-        } else {
-            (n.above(), n.below())
-        };
+        let (dim, t, near, far) = n.sides(q);
         self.visit(near, q, off, len, best);
         // The far cell is at least |t| away along `dim`. Its bound is summed as a point's
         // distance is, term for term no larger (rounding is monotone), so that no point is
@@ -677,13 +683,7 @@ impl<const K: usize> KdTree<K> {
             }
             return;
         }
-        let dim = n.dim();
-        let t = q[dim] - n.value;
-        let (near, far) = if t < 0.0 {
-            (n.below(), n.above())
-        } else {
-            (n.above(), n.below())
-        };
+        let (dim, t, near, far) = n.sides(q);
         self.visit_perf(near, q, off, s);
         let mut far_off = off;
         far_off[dim] = t;
