@@ -917,14 +917,7 @@ impl OutcomeIndex {
                 best.0
             }
         };
-        found.map(|(d, idx)| {
-            let n = Neighbour {
-                dist2: d,
-                item: self.items[idx],
-                point: self.points[idx],
-            };
-            (n, idx)
-        })
+        found.map(|(d, idx)| (self.neighbour(d, idx), idx))
     }
 
     /// [`Self::nearest_one_at`] if it is the last nearest-one query's answer (no search):

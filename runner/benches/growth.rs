@@ -34,8 +34,10 @@
 //! this.
 
 use agents::{AlgorithmConfig, Learner};
+use common::teacher::Teacher;
 use common::Setup;
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
 /// The `sgim` command's allocator (src/main.rs).
 #[global_allocator]
@@ -105,13 +107,38 @@ fn rss_bytes() -> Option<f64> {
     Some(kb * 1024.0)
 }
 
+/// What a learner of the bench is made from: its setup, its teachers (built once) and its
+/// algorithm.
+struct Subject {
+    setup: Setup,
+    teachers: Vec<Arc<dyn Teacher>>,
+    algorithm: AlgorithmConfig,
+}
+
+impl Subject {
+    fn load(setup: &str, algorithm: &str) -> Self {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let setup = Setup::load(&root.join(setup)).unwrap();
+        let teachers = teachers::build_teachers(&setup).unwrap();
+        let algorithm = AlgorithmConfig::shipped(algorithm).unwrap();
+        Subject {
+            setup,
+            teachers,
+            algorithm,
+        }
+    }
+
+    /// A new learner, of seed 1.
+    fn learner(&self) -> Learner {
+        let world = self.setup.world().clone();
+        Learner::new(world, self.algorithm.clone(), &self.teachers, None, 1).unwrap()
+    }
+}
+
 fn grow(name: &str, setup: &str, algorithm: &str, max: usize) {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let setup = Setup::load(&root.join(setup)).unwrap();
-    let teachers = teachers::build_teachers(&setup).unwrap();
-    let algorithm = AlgorithmConfig::shipped(algorithm).unwrap();
+    let subject = Subject::load(setup, algorithm);
     let base = rss_bytes().unwrap_or(0.0);
-    let mut learner = Learner::new(setup.world().clone(), algorithm, &teachers, None, 1).unwrap();
+    let mut learner = subject.learner();
     let start = Instant::now();
     let mut done = 0;
     for &c in CHECKPOINTS.iter().filter(|&&c| c <= max) {
@@ -148,14 +175,10 @@ fn grow(name: &str, setup: &str, algorithm: &str, max: usize) {
 /// The ratio of issue 19's third target, side by side (the crate doc): the cost of an iteration
 /// in the window before `large` over the cost in the window before `small`.
 fn paired(name: &str, setup: &str, algorithm: &str, (small, large): (usize, usize)) {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let setup = Setup::load(&root.join(setup)).unwrap();
-    let teachers = teachers::build_teachers(&setup).unwrap();
-    let algorithm = AlgorithmConfig::shipped(algorithm).unwrap();
+    let subject = Subject::load(setup, algorithm);
     let start = Instant::now();
     let grown = |to: usize| {
-        let mut learner =
-            Learner::new(setup.world().clone(), algorithm.clone(), &teachers, None, 1).unwrap();
+        let mut learner = subject.learner();
         for _ in 0..to - to / WINDOW_FRACTION {
             learner.step().unwrap();
         }
