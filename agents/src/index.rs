@@ -16,6 +16,7 @@
 //! so that a search among one length's points, and M's search of least perf = d gamma^n
 //! (`perf_index.rs`), skip the subtrees that cannot hold their answer.
 
+use crate::layout;
 use serde::ser::SerializeSeq;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::cell::Cell;
@@ -460,6 +461,7 @@ impl<const K: usize> KdTree<K> {
     /// (this one last), for a rebuild.
     fn insert(&mut self, p: [f64; K], idx: u32, len: u32, all: impl Fn() -> Vec<Entry<K>>) {
         let bit = len_bit(len);
+        let before = self.nodes.len();
         let mut node = 0;
         let mut depth = 0;
         let leaf = loop {
@@ -513,7 +515,47 @@ impl<const K: usize> KdTree<K> {
         let n = idx as usize + 1;
         if depth > self.floor.max(2 * balanced_depth(n) + 4) {
             self.rebuild(all());
+        } else if layout::due(before, self.nodes.len()) {
+            self.relayout();
         }
+    }
+
+    /// Renumbers the nodes and the leaves in depth-first order ([`crate::layout`]), the tree
+    /// unchanged, so that a subtree's nodes and leaves are contiguous.
+    fn relayout(&mut self) {
+        // Old leaf numbers in their new order.
+        let mut order = Vec::with_capacity(self.leaves.len());
+        self.nodes = layout::depth_first(
+            &self.nodes,
+            |n| n.as_leaf().is_none().then(|| (n.below(), n.above())),
+            |n, at| match (at, n.as_leaf()) {
+                (Some(at), _) => *n = Node::split(n.dim(), n.value, at as u32, n.lens),
+                (None, Some(l)) => {
+                    *n = Node::leaf(order.len() as u32, n.uniform(), n.lens);
+                    order.push(l);
+                }
+                (None, None) => {}
+            },
+        );
+        // The freed leaves last, then the leaves moved in place along the permutation's cycles
+        // (a copy of them all would double the index's largest part for a moment).
+        let used = order.len();
+        let mut free = std::mem::take(&mut self.free);
+        free.sort_unstable();
+        order.extend(free.iter().map(|&l| l as usize));
+        let mut to = vec![0; order.len()];
+        for (new, &old) in order.iter().enumerate() {
+            to[old] = new;
+        }
+        for i in 0..to.len() {
+            while to[i] != i {
+                let j = to[i];
+                self.leaves.swap(i, j);
+                self.boxes.swap(i, j);
+                to.swap(i, j);
+            }
+        }
+        self.free = (used as u32..order.len() as u32).rev().collect();
     }
 
     /// The tree made anew from every entry, as balanced as medians make it.
@@ -1187,5 +1229,76 @@ mod tests {
         let got = idx.nearest(&[0.5, 0.5], 3);
         let items: Vec<u32> = got.iter().map(|n| n.item).collect();
         assert_eq!(items, [0, 2, 4]);
+    }
+
+    /// A tree laid out again is the same tree: the same splits and leaves, each leaf's points
+    /// and copies in the same order, a subtree's nodes in one contiguous run after its root,
+    /// and every leaf slot either in one node or free.
+    #[test]
+    fn a_relayout_keeps_the_tree() {
+        fn shape(t: &KdTree<3>, n: usize, out: &mut Vec<(u32, u64, Vec<(u32, u32)>)>) {
+            let node = t.nodes[n];
+            match node.as_leaf() {
+                Some(l) => {
+                    let leaf = &t.leaves[l];
+                    let mut pts: Vec<(u32, u32)> = (leaf.entries[..leaf.len as usize].iter())
+                        .map(|e| (e.idx, e.len))
+                        .collect();
+                    if node.uniform() {
+                        pts.extend(t.spill[leaf.spill as usize].more.iter().copied());
+                    }
+                    out.push((node.lens | u32::from(node.uniform()) << 31, 0, pts));
+                }
+                None => {
+                    out.push((node.lens, node.value.to_bits() ^ node.dim() as u64, vec![]));
+                    shape(t, node.below(), out);
+                    shape(t, node.above(), out);
+                }
+            }
+        }
+        /// The number of nodes under `n`, checking that they fill the run from `start` on,
+        /// its children first.
+        fn contiguous(t: &KdTree<3>, n: usize, start: usize, seen: &mut Vec<bool>) -> usize {
+            let node = t.nodes[n];
+            if let Some(l) = node.as_leaf() {
+                assert!(!seen[l], "leaf {l} in two nodes");
+                seen[l] = true;
+                return 0;
+            }
+            assert_eq!(node.below(), start);
+            let b = contiguous(t, node.below(), start + 2, seen);
+            2 + b + contiguous(t, node.above(), start + 2 + b, seen)
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut idx = OutcomeIndex::new(3);
+        for i in 0..20_000u32 {
+            let p: [f64; 3] = if i % 3 == 0 {
+                [0.25, 0.5, 0.75]
+            } else {
+                std::array::from_fn(|_| rng.random_range(0.0..1.0))
+            };
+            idx.insert_of_length(&p, i, 1 + i % 5);
+        }
+        let Tree::D3(t) = &mut idx.tree else { panic!() };
+        let (mut before, mut after) = (Vec::new(), Vec::new());
+        shape(t, 0, &mut before);
+        let (nodes, leaves) = (t.nodes.len(), t.leaves.len());
+        t.relayout();
+        shape(t, 0, &mut after);
+        assert_eq!(before, after);
+        assert_eq!((t.nodes.len(), t.leaves.len()), (nodes, leaves));
+        let mut seen = vec![false; t.leaves.len()];
+        assert_eq!(contiguous(t, 0, 1, &mut seen) + 1, t.nodes.len());
+        for &l in &t.free {
+            assert!(!seen[l as usize], "free leaf {l} in a node");
+            seen[l as usize] = true;
+        }
+        assert!(seen.iter().all(|&s| s), "a leaf neither used nor free");
+        for (l, b) in t.boxes.iter().enumerate() {
+            let leaf = &t.leaves[l];
+            for e in &leaf.entries[..leaf.len as usize] {
+                assert!((0..3).all(|j| b.lo[j] as f64 <= e.p[j] && e.p[j] <= b.hi[j] as f64));
+            }
+        }
     }
 }

@@ -7,6 +7,7 @@
 //! that a choice costs O(log regions) however far the map has split.
 
 use crate::error::StateError;
+use crate::layout;
 use crate::sum_tree::SumTree;
 use common::outcome::MAX_DIMS;
 use common::Space;
@@ -85,7 +86,7 @@ impl Region {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 enum Node {
     Leaf(usize),
     Split {
@@ -119,6 +120,24 @@ impl SpaceMap {
                 } => n = if x[dim] < value { left } else { right },
             }
         }
+    }
+
+    /// Renumbers the nodes depth first ([`crate::layout`]), the tree and its regions' numbers
+    /// (which the wheel goes by) unchanged, so that the last levels of a descent share cache
+    /// lines.
+    fn relayout(&mut self) {
+        self.nodes = layout::depth_first(
+            &self.nodes,
+            |n| match *n {
+                Node::Split { left, right, .. } => Some((left, right)),
+                Node::Leaf(_) => None,
+            },
+            |n, at| {
+                if let (Node::Split { left, right, .. }, Some(at)) = (n, at) {
+                    (*left, *right) = (at, at + 1);
+                }
+            },
+        );
     }
 
     /// Checks a map read from a checkpoint: children after their parent (no cycle), every
@@ -532,6 +551,9 @@ fn split_region(
         left: ln,
         right: rn,
     };
+    if layout::due(ln, m.nodes.len()) {
+        m.relayout();
+    }
 }
 
 #[cfg(test)]
@@ -664,6 +686,29 @@ mod tests {
         .0;
         restored.restore(saved).unwrap();
         assert_eq!(restored, map, "the wheels rebuilt are the ones the run had");
+    }
+
+    /// A map's nodes laid out again hold the same tree: every point is in the region it was in,
+    /// and the map still passes a checkpoint's checks.
+    #[test]
+    fn a_relayout_keeps_every_region() {
+        let mut map = InterestMap::new(&[Space::Omega3], vec![vec![true]], 20, 10, 0.0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut point = || -> [f64; 4] { std::array::from_fn(|_| rng.random_range(0.0..1.0)) };
+        for i in 0..5000 {
+            let x = point();
+            map.add(Space::Omega3, &x, 0, x[0] * (i % 7) as f64);
+        }
+        let grown = &map.maps[0];
+        let mut laid = grown.clone();
+        laid.relayout();
+        assert_ne!(laid.nodes, grown.nodes, "grown past its last layout");
+        assert_eq!(laid.nodes.len(), grown.nodes.len());
+        laid.check(1).unwrap();
+        for _ in 0..20_000 {
+            let x = point();
+            assert_eq!(laid.leaf_of(&x).1, grown.leaf_of(&x).1);
+        }
     }
 
     /// The uniform floor draws a space first: omega0 split into hundreds of regions gets no more

@@ -12,6 +12,8 @@
 //! - [`competence`]: competence, progress and interest with the strategy costs K.
 //! - [`interest_map`]: regions, splits and the roulette-wheel choice of (region, strategy), its
 //!   wheel a [`sum_tree`] per space.
+//! - [`layout`]: the depth-first layout both trees (the kd-trees, the interest map's) are given
+//!   as they grow, so that a search reads neighbouring cache lines.
 //! - [`learner`]: one learner's episodes (Algorithm 1: choose, build the action, execute it,
 //!   learn from it), hindsight included.
 //! - [`algorithm`]: RandomAction, IM-PB, SGIM-ACTS, SGIM-PB, Teachers, SGIM-TL, goal babbling, as
@@ -30,6 +32,7 @@ pub mod evaluation;
 pub mod index;
 pub mod interest_map;
 pub mod inverse_model;
+pub mod layout;
 pub mod learner;
 pub mod memory;
 pub mod perf_index;
