@@ -20,12 +20,18 @@
 //!
 //! Then the ratio of issue 19's third target, side by side: this machine's speed drifts by a
 //! third within minutes, more than the ratio's margin, and the windows of one run are minutes
-//! apart. So two learners of the same seed are grown in one process, one to the start of the
-//! window before 25,000 and one to the start of the window before 250,000, and their windows are
-//! run in alternate slices ([`PAIRS`] each, a tenth of a second or more; which one goes first
-//! alternates too), each slice timed by the thread's CPU clock. Printed: each pair's ratio (the
-//! large learner's cost an iteration over the small one's) and the ratio of the sums. Its
-//! bias: a slice starts with its learner's memory out of the cache after the other one ran.
+//! apart. So two learners of the same seed are grown in one process, one to the window before
+//! 25,000 and one to the window before 250,000, and their windows are run in alternate slices
+//! ([`PAIRS`] each, a tenth of a second or more; which one goes first alternates too), each
+//! slice timed by the thread's CPU clock. Printed: each pair's ratio (the large learner's cost
+//! an iteration over the small one's) and the ratio of the sums. The two are grown together (a
+//! step of the small one every ten of the large one), and a pair of slices just before the
+//! windows is run untimed: a learner left idle runs slowly at first on this virtual machine (it
+//! has no swap; perhaps the host's paging). Grown one after the other, the small learner, idle
+//! while the large one grew, cost about twice its later slices in its first (261 us an
+//! iteration against 117 to 154 in one run), and the first pairs' ratios were 0.8 to 1.2 where
+//! the others were 1.3 to 1.8: the ratio looked smaller than it is. The bias left: a slice
+//! starts with its learner's memory out of the cache after the other one ran.
 //! Measured once in blocks of 50 iterations, the first block after a switch cost the small
 //! learner about 20 % more than its others, that is a few per cent of its slice of 500, which
 //! makes the ratio look a little smaller than it is (the large learner's memory is mostly out
@@ -177,17 +183,22 @@ fn grow(name: &str, setup: &str, algorithm: &str, max: usize) {
 fn paired(name: &str, setup: &str, algorithm: &str, (small, large): (usize, usize)) {
     let subject = Subject::load(setup, algorithm);
     let start = Instant::now();
-    let grown = |to: usize| {
-        let mut learner = subject.learner();
-        for _ in 0..to - to / WINDOW_FRACTION {
-            learner.step().unwrap();
-        }
-        learner
-    };
-    let mut learners = [grown(small), grown(large)];
     let slices = [small, large].map(|c| c / WINDOW_FRACTION / PAIRS);
-    // Each pair's us an iteration, [small, large].
-    let cpu: Vec<[f64; 2]> = (0..PAIRS)
+    // Each grown to a slice before its window (for the untimed pair), both together: a step of
+    // the small one every `large / small` of the large one.
+    let mut learners = [subject.learner(), subject.learner()];
+    let to = [small, large].map(|c| c - c / WINDOW_FRACTION - c / WINDOW_FRACTION / PAIRS);
+    let every = large.div_ceil(small);
+    for i in 0..to[1].max(to[0] * every) {
+        if i < to[1] {
+            learners[1].step().unwrap();
+        }
+        if i % every == 0 && i / every < to[0] {
+            learners[0].step().unwrap();
+        }
+    }
+    // Each pair's us an iteration, [small, large]; the first pair untimed.
+    let cpu: Vec<[f64; 2]> = (0..=PAIRS)
         .map(|pair| {
             let mut us = [0.0; 2];
             let order = if pair % 2 == 0 { [0, 1] } else { [1, 0] };
@@ -200,6 +211,7 @@ fn paired(name: &str, setup: &str, algorithm: &str, (small, large): (usize, usiz
             }
             us
         })
+        .skip(1)
         .collect();
     let ratios: Vec<String> = cpu.iter().map(|[s, l]| format!("{:.2}", l / s)).collect();
     let mean = |which: usize| cpu.iter().map(|p| p[which]).sum::<f64>() / PAIRS as f64;
