@@ -6,7 +6,7 @@
 
 use crate::memory::{Candidate, Memory};
 use common::{Action, Space};
-use std::collections::HashMap;
+use foldhash::HashMap;
 
 /// How M reached a goal at its top level: by an action, or by a procedure of a pair of spaces.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]

@@ -21,8 +21,9 @@ use crate::perf_index::{Best, PerfIndex};
 use common::outcome::{Bounds, MAX_DIMS, N_SPACES};
 use common::teacher::Procedure;
 use common::{Action, Outcome, Outcomes, Space};
+use foldhash::HashMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 
 /// One step of an executed action: the prefix of `len` primitives of episode `episode`. Its
 /// outcomes live in the indexes (see [`Memory::add_episode`]).
@@ -184,7 +185,8 @@ pub struct Memory {
     actions: Vec<Action>,
     records: Vec<Record>,
     action_index: Vec<PerfIndex>,
-    /// The shortest length at which each indexed action outcome was reached.
+    /// The shortest length at which each indexed action outcome was reached (foldhash: only
+    /// looked up, never walked, so its order cannot reach a result).
     shortest: HashMap<OutcomeKey, u32>,
     procedures: Vec<ProcedureRecord>,
     procedure_index: Vec<PerfIndex>,
@@ -210,7 +212,7 @@ impl Memory {
             actions: Vec::new(),
             records: Vec::new(),
             action_index: indexes(),
-            shortest: HashMap::new(),
+            shortest: HashMap::default(),
             procedures: Vec::new(),
             procedure_index: indexes(),
             procedure_pairs: PairIndexes::new(),
