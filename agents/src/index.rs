@@ -537,12 +537,10 @@ impl<const K: usize> KdTree<K> {
                 (None, None) => {}
             },
         );
-        // The freed leaves last, then the leaves moved in place along the permutation's cycles
-        // (a copy of them all would double the index's largest part for a moment).
-        let used = order.len();
-        let mut free = std::mem::take(&mut self.free);
-        free.sort_unstable();
-        order.extend(free.iter().map(|&l| l as usize));
+        // Every slot is a leaf's here: a split frees one and its build takes it back at once.
+        // The leaves move in place along the permutation's cycles (a copy of them all would
+        // double the index's largest part for a moment).
+        debug_assert!(self.free.is_empty() && order.len() == self.leaves.len());
         let mut to = vec![0; order.len()];
         for (new, &old) in order.iter().enumerate() {
             to[old] = new;
@@ -555,7 +553,6 @@ impl<const K: usize> KdTree<K> {
                 to.swap(i, j);
             }
         }
-        self.free = (used as u32..order.len() as u32).rev().collect();
     }
 
     /// The tree made anew from every entry, as balanced as medians make it.

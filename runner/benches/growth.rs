@@ -183,11 +183,12 @@ fn grow(name: &str, setup: &str, algorithm: &str, max: usize) {
 fn paired(name: &str, setup: &str, algorithm: &str, (small, large): (usize, usize)) {
     let subject = Subject::load(setup, algorithm);
     let start = Instant::now();
-    let slices = [small, large].map(|c| c / WINDOW_FRACTION / PAIRS);
+    let sizes = [small, large];
+    let slices = sizes.map(|c| c / WINDOW_FRACTION / PAIRS);
     // Each grown to a slice before its window (for the untimed pair), both together: a step of
     // the small one every `large / small` of the large one.
     let mut learners = [subject.learner(), subject.learner()];
-    let to = [small, large].map(|c| c - c / WINDOW_FRACTION - c / WINDOW_FRACTION / PAIRS);
+    let to = [0, 1].map(|k| sizes[k] - sizes[k] / WINDOW_FRACTION - slices[k]);
     let every = large.div_ceil(small);
     for i in 0..to[1].max(to[0] * every) {
         if i < to[1] {
