@@ -482,16 +482,19 @@ fn split_region(
         if region.high[d] - region.low[d] < 2.0 * min_width {
             continue;
         }
-        // (coordinate, interest, index), in the order of a stable sort by coordinate.
-        let mut order: Vec<(f64, f64, usize)> = (region.points.iter().enumerate())
-            .map(|(i, p)| (p.x[d], p.interest, i))
+        // The points in the order of a stable sort by coordinate: (coordinate, index) sorted
+        // as one integer, the coordinate's bits in f64::total_cmp's order above the index
+        // (a sort of integers, where a sort of tuples compared by total_cmp cost 4 times more).
+        let mut order: Vec<u128> = (region.points.iter().enumerate())
+            .map(|(i, p)| (u128::from(total_order_bits(p.x[d])) << 64) | i as u128)
             .collect();
-        order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.2.cmp(&b.2)));
+        order.sort_unstable();
+        let at = |k: usize| &region.points[order[k] as u64 as usize];
         let total: f64 = region.points.iter().map(|p| p.interest).sum();
         let mut left = 0.0;
         for k in 1..n {
-            left += order[k - 1].1;
-            let (xa, xb) = (order[k - 1].0, order[k].0);
+            left += at(k - 1).interest;
+            let (xa, xb) = (at(k - 1).x[d], at(k).x[d]);
             if xb <= xa {
                 continue;
             }
@@ -554,6 +557,14 @@ fn split_region(
     if layout::due(ln, m.nodes.len()) {
         m.relayout();
     }
+}
+
+/// `x`'s bits as an unsigned integer ordered as [`f64::total_cmp`] orders the floats.
+fn total_order_bits(x: f64) -> u64 {
+    let bits = x.to_bits() as i64;
+    // total_cmp's own transformation (negative floats' magnitude bits flipped), compared as a
+    // signed integer; the sign bit flipped makes the unsigned order the same.
+    ((bits ^ (((bits >> 63) as u64) >> 1) as i64) as u64) ^ (1 << 63)
 }
 
 #[cfg(test)]
@@ -735,5 +746,37 @@ mod tests {
             (share - 0.5).abs() < 0.05,
             "omega3 drawn {share} of the time"
         );
+    }
+
+    /// The split's sort key orders coordinates as f64::total_cmp does, over signed zeros,
+    /// subnormals, infinities and NaNs of both signs.
+    #[test]
+    fn the_sort_key_orders_as_total_cmp() {
+        let xs = [
+            f64::NEG_INFINITY,
+            -1.5,
+            -f64::MIN_POSITIVE,
+            -5e-324,
+            -0.0,
+            0.0,
+            5e-324,
+            f64::MIN_POSITIVE,
+            0.25,
+            0.5000000000000001,
+            1.0,
+            f64::MAX,
+            f64::INFINITY,
+            f64::NAN,
+            -f64::NAN,
+        ];
+        for a in xs {
+            for b in xs {
+                assert_eq!(
+                    total_order_bits(a).cmp(&total_order_bits(b)),
+                    a.total_cmp(&b),
+                    "{a:?} against {b:?}"
+                );
+            }
+        }
     }
 }

@@ -19,7 +19,10 @@
 //!   weighted mean instead of extrapolating; it never needs a minimum number of neighbours.
 
 use common::outcome::MAX_DIMS;
-use nalgebra::{DMatrix, SMatrix};
+use nalgebra::{SMatrix, SVector};
+
+// `Lwlr::predict` has a fit for each size of query up to MAX_DIMS.
+const _: () = assert!(MAX_DIMS == 4, "Lwlr::predict needs a fit::<MAX_DIMS + 1>");
 
 /// The regression's settings (an algorithm file's `params.regression_sigma`,
 /// `params.regression_sigma_output` and `params.regression_ridge`).
@@ -55,6 +58,27 @@ impl Lwlr {
         {
             return None;
         }
+        match d + 1 {
+            1 => self.fit::<1>(samples, query, base),
+            2 => self.fit::<2>(samples, query, base),
+            3 => self.fit::<3>(samples, query, base),
+            4 => self.fit::<4>(samples, query, base),
+            5 => self.fit::<5>(samples, query, base),
+            _ => unreachable!("d <= MAX_DIMS was checked"),
+        }
+    }
+
+    /// [`Lwlr::predict`] for N = dims + 1 (a query of N - 1 coordinates, sizes checked): the
+    /// fit's matrix on the stack at its size, each output solved as its own column (as a
+    /// solve of all the columns at once does, in the same order), nothing allocated but the
+    /// weights and the prediction.
+    fn fit<const N: usize>(
+        &self,
+        samples: &[Sample<'_>],
+        query: &[f64],
+        base: &[f64],
+    ) -> Option<Vec<f64>> {
+        let m = base.len();
         let sq =
             |a: &[f64], b: &[f64]| -> f64 { a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum() };
         let (two_s2, two_o2) = (
@@ -64,59 +88,50 @@ impl Lwlr {
         let exponent = |s: &Sample<'_>| -> f64 {
             sq(s.outcome, query) / two_s2 + sq(s.output, base) / (m.max(1) as f64) / two_o2
         };
-        let exponents: Vec<f64> = samples.iter().map(exponent).collect();
-        let nearest = exponents.iter().copied().fold(f64::INFINITY, f64::min);
-        // Normal equations of the weighted fit, z = [1, outcome - query], accumulated in flat
-        // column-major arrays (the matrices' own layout, summed in the same order).
-        let n = d + 1;
-        let mut a = [0.0; (MAX_DIMS + 1) * (MAX_DIMS + 1)];
-        let a = &mut a[..n * n];
-        let mut b = vec![0.0; n * m];
-        let mut z = [1.0; MAX_DIMS + 1];
-        let z = &mut z[..n];
+        let nearest = samples.iter().map(exponent).fold(f64::INFINITY, f64::min);
+        // Normal equations of the weighted fit, z = [1, outcome - query]: a[j][i] is column j,
+        // row i of A; each sum runs over the samples in their order.
+        let mut a = [[0.0; N]; N];
+        // Per sample, its w z (the weight times each z): B's column k is the sum of w z y[k].
+        let mut wz: Vec<[f64; N]> = Vec::with_capacity(samples.len());
         let mut total = 0.0;
-        for (s, e) in samples.iter().zip(&exponents) {
-            let w = (nearest - e).exp();
+        for s in samples {
+            let w = (nearest - exponent(s)).exp();
             total += w;
+            let mut z = [1.0; N];
             for (zj, (o, q)) in z[1..].iter_mut().zip(s.outcome.iter().zip(query)) {
                 *zj = o - q;
             }
-            for i in 0..n {
-                let wz = w * z[i];
-                for (j, zj) in z.iter().enumerate() {
-                    a[j * n + i] += wz * zj;
-                }
-                for (k, y) in s.output.iter().enumerate() {
-                    b[k * n + i] += wz * y;
+            let wzs = z.map(|zi| w * zi);
+            for (i, wzi) in wzs.iter().enumerate() {
+                for (col, zj) in a.iter_mut().zip(&z) {
+                    col[i] += wzi * zj;
                 }
             }
+            wz.push(wzs);
         }
-        for j in 1..n {
-            a[j * n + j] += self.ridge * total;
+        for (j, col) in a.iter_mut().enumerate().skip(1) {
+            col[j] += self.ridge * total;
         }
-        let b = DMatrix::from_vec(n, m, b);
-        // The matrix on the stack at its fixed size: the same factorisation, no allocation.
-        let prediction: Vec<f64> = match n {
-            3 => intercepts::<3>(a, &b),
-            4 => intercepts::<4>(a, &b),
-            5 => intercepts::<5>(a, &b),
-            _ => {
-                let beta = DMatrix::from_column_slice(n, n, a).cholesky()?.solve(&b);
-                Some(beta.row(0).iter().copied().collect())
+        let chol = SMatrix::<f64, N, N>::from_fn(|i, j| a[j][i]).cholesky()?;
+        let mut prediction = Vec::with_capacity(m);
+        for k in 0..m {
+            let mut column = SVector::<f64, N>::zeros();
+            for (s, wzs) in samples.iter().zip(&wz) {
+                let y = s.output[k];
+                for (c, wzi) in column.iter_mut().zip(wzs) {
+                    *c += wzi * y;
+                }
             }
-        }?;
-        prediction
-            .iter()
-            .all(|v| v.is_finite())
-            .then_some(prediction)
+            chol.solve_mut(&mut column);
+            // Row 0 of the solution: the intercept, the prediction at the query.
+            if !column[0].is_finite() {
+                return None;
+            }
+            prediction.push(column[0]);
+        }
+        Some(prediction)
     }
-}
-
-/// Row 0 of A^-1 B (the fit's intercepts) for an N x N column-major A, by Cholesky.
-fn intercepts<const N: usize>(a: &[f64], b: &DMatrix<f64>) -> Option<Vec<f64>> {
-    let a = SMatrix::<f64, N, N>::from_column_slice(a);
-    let beta = a.cholesky()?.solve(b);
-    Some(beta.row(0).iter().copied().collect())
 }
 
 #[cfg(test)]
@@ -240,5 +255,90 @@ mod tests {
         let ys = vec![vec![0.1], vec![f64::NAN]];
         let xs = vec![vec![0.5, 0.5], vec![0.4, 0.4]];
         assert_eq!(FIT.predict(&samples(&xs, &ys), &[0.5, 0.5], &[0.1]), None);
+    }
+
+    /// The dense fit this module had before its fits were sized: the normal equations in
+    /// heap matrices, all the outputs solved at once.
+    fn dense(fit: &Lwlr, samples: &[Sample<'_>], query: &[f64], base: &[f64]) -> Option<Vec<f64>> {
+        use nalgebra::DMatrix;
+        let (d, m) = (query.len(), base.len());
+        let sq =
+            |a: &[f64], b: &[f64]| -> f64 { a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum() };
+        let (two_s2, two_o2) = (
+            2.0 * fit.sigma * fit.sigma,
+            2.0 * fit.sigma_output * fit.sigma_output,
+        );
+        let exponents: Vec<f64> = samples
+            .iter()
+            .map(|s| {
+                sq(s.outcome, query) / two_s2 + sq(s.output, base) / (m.max(1) as f64) / two_o2
+            })
+            .collect();
+        let nearest = exponents.iter().copied().fold(f64::INFINITY, f64::min);
+        let n = d + 1;
+        let (mut a, mut b) = (vec![0.0; n * n], vec![0.0; n * m]);
+        let mut total = 0.0;
+        for (s, e) in samples.iter().zip(&exponents) {
+            let w = (nearest - e).exp();
+            total += w;
+            let mut z = vec![1.0; n];
+            for j in 0..d {
+                z[j + 1] = s.outcome[j] - query[j];
+            }
+            for i in 0..n {
+                let wz = w * z[i];
+                for (j, zj) in z.iter().enumerate() {
+                    a[j * n + i] += wz * zj;
+                }
+                for (k, y) in s.output.iter().enumerate() {
+                    b[k * n + i] += wz * y;
+                }
+            }
+        }
+        for j in 1..n {
+            a[j * n + j] += fit.ridge * total;
+        }
+        let beta = DMatrix::from_vec(n, n, a)
+            .cholesky()?
+            .solve(&DMatrix::from_vec(n, m, b));
+        let p: Vec<f64> = beta.row(0).iter().copied().collect();
+        p.iter().all(|v| v.is_finite()).then_some(p)
+    }
+
+    /// Each size of fit gives the dense fit's predictions bit for bit (the runs' files do not
+    /// move), over query sizes, output sizes and numbers of neighbours.
+    #[test]
+    fn the_sized_fit_is_the_dense_fit_bit_for_bit() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let fit = Lwlr {
+            sigma: 0.07,
+            sigma_output: 0.4,
+            ridge: 1e-4,
+        };
+        let mut compared = 0;
+        for d in 1..=MAX_DIMS {
+            for m in [1usize, 7, 14] {
+                for k in [1usize, 2, 5, 9] {
+                    for _ in 0..20 {
+                        let xs: Vec<Vec<f64>> = (0..k)
+                            .map(|_| (0..d).map(|_| rng.random_range(0.0..1.0)).collect())
+                            .collect();
+                        let ys: Vec<Vec<f64>> = (0..k)
+                            .map(|_| (0..m).map(|_| rng.random_range(-1.0..1.0)).collect())
+                            .collect();
+                        let query: Vec<f64> = (0..d).map(|_| rng.random_range(0.0..1.0)).collect();
+                        let want = dense(&fit, &samples(&xs, &ys), &query, &ys[0]);
+                        let got = fit.predict(&samples(&xs, &ys), &query, &ys[0]);
+                        let bits = |p: &Option<Vec<f64>>| {
+                            p.as_ref()
+                                .map(|p| p.iter().map(|v| v.to_bits()).collect::<Vec<_>>())
+                        };
+                        assert_eq!(bits(&got), bits(&want), "d {d}, m {m}, k {k}");
+                        compared += want.is_some() as usize;
+                    }
+                }
+            }
+        }
+        assert!(compared > 800, "only {compared} fits were compared");
     }
 }
