@@ -86,8 +86,51 @@ impl Region {
     }
 }
 
+/// A node of a space's tree in 16 bytes, four to a cache line (a descent is a chain of
+/// dependent loads, one a level): a split's children are always next to each other (a split
+/// appends both, a layout keeps them together), so a split names only its first.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-enum Node {
+#[serde(try_from = "NodeForm", into = "NodeForm")]
+struct Node {
+    /// A split's value: below it, the first child.
+    value: f64,
+    /// A split's first child, or a leaf's region.
+    index: u32,
+    /// A split's dimension, or [`LEAF`].
+    dim: u32,
+}
+
+/// [`Node::dim`] of a leaf.
+const LEAF: u32 = u32::MAX;
+
+impl Node {
+    fn leaf(region: usize) -> Node {
+        Node {
+            value: 0.0,
+            index: region as u32,
+            dim: LEAF,
+        }
+    }
+
+    /// (Indexes are below 2^32: a map of 2^32 nodes would take 64 GB.)
+    fn split(dim: usize, value: f64, first: usize) -> Node {
+        Node {
+            value,
+            index: first as u32,
+            dim: dim as u32,
+        }
+    }
+
+    /// A split's (dimension, value, first child).
+    fn as_split(self) -> Option<(usize, f64, usize)> {
+        (self.dim != LEAF).then_some((self.dim as usize, self.value, self.index as usize))
+    }
+}
+
+/// A node as checkpoints store it (the form of the enum this map's nodes were before they were
+/// packed, so that older checkpoints still restore).
+#[derive(Serialize, Deserialize)]
+enum NodeForm {
     Leaf(usize),
     Split {
         dim: usize,
@@ -95,6 +138,44 @@ enum Node {
         left: usize,
         right: usize,
     },
+}
+
+impl From<Node> for NodeForm {
+    fn from(n: Node) -> NodeForm {
+        match n.as_split() {
+            None => NodeForm::Leaf(n.index as usize),
+            Some((dim, value, left)) => NodeForm::Split {
+                dim,
+                value,
+                left,
+                right: left + 1,
+            },
+        }
+    }
+}
+
+impl TryFrom<NodeForm> for Node {
+    type Error = &'static str;
+
+    fn try_from(n: NodeForm) -> Result<Node, Self::Error> {
+        // Below LEAF, so that no index or dimension reads as a leaf's mark.
+        let fits = |i: usize| i < LEAF as usize;
+        match n {
+            NodeForm::Leaf(r) if fits(r) => Ok(Node::leaf(r)),
+            NodeForm::Split {
+                dim,
+                value,
+                left,
+                right,
+            } if fits(dim) && fits(right) && left.checked_add(1) == Some(right) => {
+                Ok(Node::split(dim, value, left))
+            }
+            NodeForm::Leaf(_) => Err("an interest map's leaf names a region out of range"),
+            NodeForm::Split { .. } => {
+                Err("an interest map's split has children apart or out of range")
+            }
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -110,15 +191,12 @@ impl SpaceMap {
     fn leaf_of(&self, x: &[f64]) -> (usize, usize) {
         let mut n = 0;
         loop {
-            match self.nodes[n] {
-                Node::Leaf(r) => return (n, r),
-                Node::Split {
-                    dim,
-                    value,
-                    left,
-                    right,
-                } => n = if x[dim] < value { left } else { right },
+            let node = self.nodes[n];
+            if node.dim == LEAF {
+                return (n, node.index as usize);
             }
+            // The second child where the first is not (NaN included, as `x < value` says).
+            n = node.index as usize + usize::from(!(x[node.dim as usize] < node.value));
         }
     }
 
@@ -128,13 +206,10 @@ impl SpaceMap {
     fn relayout(&mut self) {
         self.nodes = layout::depth_first(
             &self.nodes,
-            |n| match *n {
-                Node::Split { left, right, .. } => Some((left, right)),
-                Node::Leaf(_) => None,
-            },
+            |n| n.as_split().map(|(_, _, first)| (first, first + 1)),
             |n, at| {
-                if let (Node::Split { left, right, .. }, Some(at)) = (n, at) {
-                    (*left, *right) = (at, at + 1);
+                if let (Some(_), Some(at)) = (n.as_split(), at) {
+                    n.index = at as u32;
                 }
             },
         );
@@ -154,21 +229,15 @@ impl SpaceMap {
         }
         let mut leaves = vec![0usize; self.regions.len()];
         for (i, n) in self.nodes.iter().enumerate() {
-            match *n {
-                Node::Leaf(r) if r < leaves.len() => leaves[r] += 1,
-                Node::Leaf(_) => return bad("a leaf names a region that does not exist"),
-                Node::Split {
-                    dim,
-                    value,
-                    left,
-                    right,
-                } => {
+            match n.as_split() {
+                None if (n.index as usize) < leaves.len() => leaves[n.index as usize] += 1,
+                None => return bad("a leaf names a region that does not exist"),
+                // The second child is first + 1 (a node's form).
+                Some((dim, value, first)) => {
                     if dim >= self.dims
                         || !value.is_finite()
-                        || left <= i
-                        || right <= i
-                        || left >= self.nodes.len()
-                        || right >= self.nodes.len()
+                        || first <= i
+                        || first + 1 >= self.nodes.len()
                     {
                         return bad("a malformed split");
                     }
@@ -242,7 +311,7 @@ impl InterestMap {
             .map(|&s| SpaceMap {
                 space: s,
                 dims: s.dims(),
-                nodes: vec![Node::Leaf(0)],
+                nodes: vec![Node::leaf(0)],
                 regions: vec![Region::new([0.0; MAX_DIMS], [1.0; MAX_DIMS], n_strategies)],
             })
             .collect();
@@ -545,15 +614,10 @@ fn split_region(
     let rr = m.regions.len();
     m.regions[r] = left;
     m.regions.push(right);
-    let (ln, rn) = (m.nodes.len(), m.nodes.len() + 1);
-    m.nodes.push(Node::Leaf(r));
-    m.nodes.push(Node::Leaf(rr));
-    m.nodes[node] = Node::Split {
-        dim,
-        value,
-        left: ln,
-        right: rn,
-    };
+    let ln = m.nodes.len();
+    m.nodes.push(Node::leaf(r));
+    m.nodes.push(Node::leaf(rr));
+    m.nodes[node] = Node::split(dim, value, ln);
     if layout::due(ln, m.nodes.len()) {
         m.relayout();
     }
@@ -777,6 +841,60 @@ mod tests {
                     "{a:?} against {b:?}"
                 );
             }
+        }
+    }
+
+    /// Nodes are stored in their enum form (that of checkpoints written before they were
+    /// packed): a map's nodes read back are the same, and a split whose children are apart, or
+    /// an index that would read as a leaf's mark, is refused, not misread.
+    #[test]
+    fn nodes_keep_their_stored_form() {
+        let code = |v: &Vec<NodeForm>| {
+            bincode::serde::encode_to_vec(v, bincode::config::standard()).unwrap()
+        };
+        let read = |bytes: &[u8]| {
+            bincode::serde::decode_from_slice::<Vec<Node>, _>(bytes, bincode::config::standard())
+                .map(|(n, _)| n)
+        };
+        let stored = vec![
+            NodeForm::Split {
+                dim: 1,
+                value: 0.25,
+                left: 1,
+                right: 2,
+            },
+            NodeForm::Leaf(0),
+            NodeForm::Leaf(1),
+        ];
+        let nodes = read(&code(&stored)).unwrap();
+        assert_eq!(
+            nodes,
+            vec![Node::split(1, 0.25, 1), Node::leaf(0), Node::leaf(1)]
+        );
+        let again: Vec<NodeForm> = nodes.iter().map(|&n| n.into()).collect();
+        assert_eq!(code(&again), code(&stored));
+        for bad in [
+            NodeForm::Split {
+                dim: 0,
+                value: 0.5,
+                left: 1,
+                right: 3,
+            },
+            NodeForm::Split {
+                dim: 0,
+                value: 0.5,
+                left: usize::MAX,
+                right: 0,
+            },
+            NodeForm::Split {
+                dim: LEAF as usize,
+                value: 0.5,
+                left: 1,
+                right: 2,
+            },
+            NodeForm::Leaf(LEAF as usize),
+        ] {
+            assert!(read(&code(&vec![bad])).is_err());
         }
     }
 }

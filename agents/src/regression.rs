@@ -70,8 +70,8 @@ impl Lwlr {
 
     /// [`Lwlr::predict`] for N = dims + 1 (a query of N - 1 coordinates, sizes checked): the
     /// fit's matrix on the stack at its size, each output solved as its own column (as a
-    /// solve of all the columns at once does, in the same order), nothing allocated but the
-    /// weights and the prediction.
+    /// solve of all the columns at once does, in the same order), nothing allocated but each
+    /// sample's w z (N values) and the prediction.
     fn fit<const N: usize>(
         &self,
         samples: &[Sample<'_>],
@@ -257,8 +257,9 @@ mod tests {
         assert_eq!(FIT.predict(&samples(&xs, &ys), &[0.5, 0.5], &[0.1]), None);
     }
 
-    /// The dense fit this module had before its fits were sized: the normal equations in
-    /// heap matrices, all the outputs solved at once.
+    /// The fit as this module computed it before its fits were sized, written again with heap
+    /// matrices for every size (it had fixed-size ones for 3 to 5 rows, which factor and solve
+    /// by the same loops): the normal equations, all the outputs solved at once.
     fn dense(fit: &Lwlr, samples: &[Sample<'_>], query: &[f64], base: &[f64]) -> Option<Vec<f64>> {
         use nalgebra::DMatrix;
         let (d, m) = (query.len(), base.len());
@@ -305,8 +306,9 @@ mod tests {
         p.iter().all(|v| v.is_finite()).then_some(p)
     }
 
-    /// Each size of fit gives the dense fit's predictions bit for bit (the runs' files do not
-    /// move), over query sizes, output sizes and numbers of neighbours.
+    /// Each size of fit (queries of 0 to MAX_DIMS coordinates) gives the dense fit's
+    /// predictions bit for bit (the runs' files do not move), over output sizes and numbers
+    /// of neighbours.
     #[test]
     fn the_sized_fit_is_the_dense_fit_bit_for_bit() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
@@ -316,7 +318,7 @@ mod tests {
             ridge: 1e-4,
         };
         let mut compared = 0;
-        for d in 1..=MAX_DIMS {
+        for d in 0..=MAX_DIMS {
             for m in [1usize, 7, 14] {
                 for k in [1usize, 2, 5, 9] {
                     for _ in 0..20 {
@@ -339,6 +341,6 @@ mod tests {
                 }
             }
         }
-        assert!(compared > 800, "only {compared} fits were compared");
+        assert!(compared > 1000, "only {compared} fits were compared");
     }
 }
