@@ -195,8 +195,12 @@ impl SpaceMap {
             if node.dim == LEAF {
                 return (n, node.index as usize);
             }
-            // The second child where the first is not (NaN included, as `x < value` says).
-            n = node.index as usize + usize::from(!(x[node.dim as usize] < node.value));
+            let first = node.index as usize;
+            n = if x[node.dim as usize] < node.value {
+                first
+            } else {
+                first + 1
+            };
         }
     }
 
