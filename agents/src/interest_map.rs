@@ -192,15 +192,10 @@ impl SpaceMap {
         let mut n = 0;
         loop {
             let node = self.nodes[n];
-            if node.dim == LEAF {
+            let Some((dim, value, first)) = node.as_split() else {
                 return (n, node.index as usize);
-            }
-            let first = node.index as usize;
-            n = if x[node.dim as usize] < node.value {
-                first
-            } else {
-                first + 1
             };
+            n = if x[dim] < value { first } else { first + 1 };
         }
     }
 

@@ -89,9 +89,9 @@ impl Lwlr {
             sq(s.outcome, query) / two_s2 + sq(s.output, base) / (m.max(1) as f64) / two_o2
         };
         let nearest = samples.iter().map(exponent).fold(f64::INFINITY, f64::min);
-        // Normal equations of the weighted fit, z = [1, outcome - query]: a[j][i] is column j,
-        // row i of A; each sum runs over the samples in their order.
-        let mut a = [[0.0; N]; N];
+        // Normal equations of the weighted fit, z = [1, outcome - query]; each sum runs over the
+        // samples in their order.
+        let mut a = SMatrix::<f64, N, N>::zeros();
         // Per sample, its w z (the weight times each z): B's column k is the sum of w z y[k].
         let mut wz: Vec<[f64; N]> = Vec::with_capacity(samples.len());
         let mut total = 0.0;
@@ -104,16 +104,16 @@ impl Lwlr {
             }
             let wzs = z.map(|zi| w * zi);
             for (i, wzi) in wzs.iter().enumerate() {
-                for (col, zj) in a.iter_mut().zip(&z) {
-                    col[i] += wzi * zj;
+                for (j, zj) in z.iter().enumerate() {
+                    a[(i, j)] += wzi * zj;
                 }
             }
             wz.push(wzs);
         }
-        for (j, col) in a.iter_mut().enumerate().skip(1) {
-            col[j] += self.ridge * total;
+        for j in 1..N {
+            a[(j, j)] += self.ridge * total;
         }
-        let chol = SMatrix::<f64, N, N>::from_fn(|i, j| a[j][i]).cholesky()?;
+        let chol = a.cholesky()?;
         let mut prediction = Vec::with_capacity(m);
         for k in 0..m {
             let mut column = SVector::<f64, N>::zeros();
