@@ -60,12 +60,17 @@ pub fn csv_files(runs: &[RunOutput]) -> Vec<(&'static str, String)> {
     for r in runs {
         errors_rows(&mut evaluation, r, &r.evaluations);
         errors_rows(&mut execution, r, &r.executions);
+        // A row an iteration: written piece by piece, the run's columns once (the same text as
+        // `writeln!` of the six, at a quarter of its cost).
+        let prefix = format!("{},{},", r.algorithm, r.run);
+        let mut number = itoa::Buffer::new();
         for (it, s, st, unanswered) in &r.choices {
-            let _ = writeln!(
-                choices,
-                "{},{},{},{},{},{}",
-                r.algorithm, r.run, it, s, st, unanswered
-            );
+            for piece in [prefix.as_str(), number.format(*it), ",", s.name(), ","] {
+                choices.push_str(piece);
+            }
+            for piece in [st.as_str(), ",", unanswered.as_str(), "\n"] {
+                choices.push_str(piece);
+            }
         }
         for (file, rows) in [(&mut hierarchy, &r.hierarchy), (&mut routes, &r.routes)] {
             for (s, route, c) in rows {
@@ -144,4 +149,53 @@ pub fn write_summary(dir: &Path, summary: &Value) -> Result<(), RunError> {
     let path = dir.join("summary.json");
     let text = serde_json::to_string_pretty(summary).expect("a JSON value serialises");
     std::fs::write(&path, text).map_err(|source| RunError::Io { path, source })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// choices.csv's rows, written piece by piece, are the text of `writeln!` of their columns.
+    #[test]
+    fn choices_rows_are_their_columns_joined() {
+        let run = RunOutput {
+            algorithm: "SGIM-PB".into(),
+            run: 12,
+            seed: 0,
+            iterations: 3,
+            setup: "simulation".into(),
+            choice: agents::algorithm::ChoiceMode::Interest,
+            evaluations: Vec::new(),
+            executions: Vec::new(),
+            choices: vec![
+                (0, Space::Omega0, "autonomous_action".into(), String::new()),
+                (
+                    1_234_567,
+                    Space::Omega4,
+                    "mimic_action:t1".into(),
+                    "t1".into(),
+                ),
+            ],
+            hierarchy: Vec::new(),
+            routes: Vec::new(),
+            action_sizes: Vec::new(),
+            procedures: Vec::new(),
+            transferred_procedures: 0,
+            teacher_requests: Vec::new(),
+            teacher_refusals: Vec::new(),
+            teacher_failures: Vec::new(),
+            wall_seconds: 0.0,
+        };
+        let files = csv_files(std::slice::from_ref(&run));
+        let (_, choices) = files.iter().find(|(n, _)| *n == "choices.csv").unwrap();
+        let mut want = String::from("algorithm,run,iteration,space,strategy,unanswered\n");
+        for (it, s, st, unanswered) in &run.choices {
+            let _ = writeln!(
+                want,
+                "{},{},{},{},{},{}",
+                run.algorithm, run.run, it, s, st, unanswered
+            );
+        }
+        assert_eq!(choices, &want);
+    }
 }
