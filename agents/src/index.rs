@@ -74,16 +74,21 @@ impl Collect for Nearest {
 
     fn offer(&mut self, d2: f64, idx: u32) {
         let c = (d2, idx as usize);
-        if self.found.len() == self.k {
+        let mut at = self.found.len();
+        if at == self.k {
             match self.found.last() {
-                Some(worst) if less(&c, worst) => {
-                    self.found.pop();
-                }
+                Some(worst) if less(&c, worst) => at -= 1,
                 _ => return,
             }
+        } else {
+            self.found.push(c);
         }
-        let at = self.found.partition_point(|f| less(f, &c));
-        self.found.insert(at, c);
+        // Insertion from the end: k is a handful, and most offers land near it.
+        while at > 0 && less(&c, &self.found[at - 1]) {
+            self.found[at] = self.found[at - 1];
+            at -= 1;
+        }
+        self.found[at] = c;
         if self.found.len() == self.k {
             self.bound = self.found[self.k - 1].0;
         }
@@ -470,11 +475,8 @@ impl<const K: usize> KdTree<K> {
             match n.as_leaf() {
                 Some(l) => break l,
                 None => {
-                    node = if p[n.dim()] < n.value {
-                        n.below()
-                    } else {
-                        n.above()
-                    };
+                    // Without a branch, as `SpaceMap::leaf_of` (interest_map.rs) descends.
+                    node = n.below() + 1 - usize::from(p[n.dim()] < n.value);
                     depth += 1;
                 }
             }
@@ -496,7 +498,9 @@ impl<const K: usize> KdTree<K> {
             s.add(idx, len);
         } else {
             // Full: split, with the copies it held if it was uniform, in insertion order.
-            let mut entries = l.entries.to_vec();
+            let spilled = (self.spill.get(l.spill as usize)).map_or(0, |s| s.more.len());
+            let mut entries = Vec::with_capacity(LEAF + spilled + 1);
+            entries.extend_from_slice(&l.entries);
             if l.spill != u32::MAX {
                 let first = entries[0].p;
                 let copies = std::mem::take(&mut self.spill[l.spill as usize]);
@@ -865,6 +869,21 @@ impl OutcomeIndex {
         self.neighbours(best)
     }
 
+    /// [`Self::nearest`] that also remembers its first answer as the nearest point to `query`
+    /// (what [`Self::nearest_one_at`] and [`Self::remembered_nearest_at`] then give without a
+    /// search): the caller that will ask both questions of one point pays one search.
+    pub fn nearest_remembering(&self, query: &[f64], k: usize) -> Vec<Neighbour> {
+        if k == 0 {
+            return Vec::new();
+        }
+        let mut best = Nearest::new(k);
+        self.search(query, &mut best);
+        let mut q = [0.0; 4];
+        q[..self.dims].copy_from_slice(&query[..self.dims]);
+        self.last_one.set(Some((q, best.found.first().copied())));
+        self.neighbours(best)
+    }
+
     /// M's search: the least (perf, length, squared distance, insertion index) of every point,
     /// perf being the distance times `weights.of[length]`. `seed` is one of them (the nearest
     /// point of all, whose distance `d_min` no point is under), so that most of the tree is
@@ -1182,7 +1201,14 @@ mod tests {
                                 .collect();
                             let w = &want[..want.len().min(k)];
                             assert_eq!(got, w, "dims {dims}, pattern {pattern}, k {k}, after {i}");
+                            let kept: Vec<(f64, u32)> = (idx.nearest_remembering(&q, k).iter())
+                                .map(|n| (n.dist2, n.item))
+                                .collect();
+                            assert_eq!(kept, w, "dims {dims}, pattern {pattern}, k {k}: kept");
                         }
+                        // Remembered by the last k search: the same nearest as a search finds.
+                        let remembered = idx.remembered_nearest_at(&q).expect("remembered");
+                        assert_eq!(remembered.map(|(n, _)| (n.dist2, n.item)), Some(want[0]));
                         let one = idx.nearest_one(&q).map(|n| (n.dist2, n.item));
                         assert_eq!(
                             one,
@@ -1233,7 +1259,9 @@ mod tests {
     /// and every leaf slot either in one node or free.
     #[test]
     fn a_relayout_keeps_the_tree() {
-        fn shape(t: &KdTree<3>, n: usize, out: &mut Vec<(u32, u64, Vec<(u32, u32)>)>) {
+        /// A node's lengths and kind, its split's bits, and a leaf's (index, length) pairs.
+        type Shape = (u32, u64, Vec<(u32, u32)>);
+        fn shape(t: &KdTree<3>, n: usize, out: &mut Vec<Shape>) {
             let node = t.nodes[n];
             match node.as_leaf() {
                 Some(l) => {

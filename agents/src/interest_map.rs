@@ -195,7 +195,9 @@ impl SpaceMap {
             let Some((dim, value, first)) = node.as_split() else {
                 return (n, node.index as usize);
             };
-            n = if x[dim] < value { first } else { first + 1 };
+            // Without a branch: which side a point falls is a coin toss at every level, and a
+            // mispredicted branch cost more than the node's load.
+            n = first + 1 - usize::from(x[dim] < value);
         }
     }
 
@@ -601,6 +603,10 @@ fn split_region(
     low_r[dim] = value;
     let mut left = Region::new(old.low, high_l, n_strategies);
     let mut right = Region::new(low_r, old.high, n_strategies);
+    // Either half splits in turn when it holds n points: room for them from the start (it grew
+    // by reallocation, one copy of its points at each doubling).
+    left.points.reserve_exact(n);
+    right.points.reserve_exact(n);
     for p in &old.points {
         let side = if p.x[dim] < value {
             &mut left

@@ -518,6 +518,11 @@ impl Memory {
             .map(Candidate::from)
     }
 
+    /// The length of every action record reaching space `s`, while they all have one.
+    pub fn one_action_length(&self, s: Space) -> Option<usize> {
+        self.action_index[s.index()].one_length()
+    }
+
     /// The `k` nearest action records of length `len` to `goal` in space `s`, nearest first
     /// (the neighbours of a local regression).
     pub fn nearest_actions_of_length(

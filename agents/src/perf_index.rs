@@ -89,12 +89,21 @@ impl PerfIndex {
         self.all.nearest_distance(query)
     }
 
-    /// The `k` nearest records of length `len`, nearest first.
+    /// The `k` nearest records of length `len`, nearest first. While every record has that
+    /// length, they are the k nearest of all, and the first is remembered as the nearest
+    /// ([`OutcomeIndex::nearest_remembering`]): asked first, this search answers
+    /// [`Self::nearest_distance`] and [`Self::best`] for the same goal too.
     pub fn nearest_of_length(&self, query: &[f64], len: usize, k: usize) -> Vec<Neighbour> {
         match u32::try_from(len) {
+            Ok(len) if self.one_length == Some(len) => self.all.nearest_remembering(query, k),
             Ok(len) => self.all.nearest_of_length(query, len, k),
             Err(_) => Vec::new(),
         }
+    }
+
+    /// The length of every record, while they all have one (a learner of single primitives).
+    pub fn one_length(&self) -> Option<usize> {
+        self.one_length.map(|n| n as usize)
     }
 
     /// The record of least perf = d * gamma^len, exactly; on a tie the shorter one, then the
@@ -267,6 +276,26 @@ mod tests {
             assert!((got.neighbour.dist2 - want).abs() < 1e-15, "after {i}");
             assert!((got.perf - want.sqrt() * 1.2).abs() < 1e-12);
         }
+    }
+
+    /// While every record has one length, its k nearest search remembers the nearest, and the
+    /// nearest distance and M answer from it: the same answers as an index never asked for the
+    /// k nearest, and the same neighbours as the search by length.
+    #[test]
+    fn the_k_nearest_of_one_length_answer_as_the_searches_they_spare() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let (mut a, mut b) = (PerfIndex::new(2), PerfIndex::new(2));
+        for i in 0..600u32 {
+            let p = [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)];
+            a.insert(&p, i, 2);
+            b.insert(&p, i, 2);
+            let q = [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)];
+            let near = a.nearest_of_length(&q, 2, 5);
+            assert_eq!(near, b.all.nearest_of_length(&q, 2, 5), "after {i}");
+            assert_eq!(a.best(&q, 1.2), b.best(&q, 1.2), "after {i}");
+            assert_eq!(a.nearest_distance(&q), b.nearest_distance(&q), "after {i}");
+        }
+        assert_eq!(a.one_length(), Some(2));
     }
 
     /// Records of one length for a long while, then of others (the second length's arrival

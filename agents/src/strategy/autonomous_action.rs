@@ -10,17 +10,28 @@ use common::{Action, Space};
 use rand::Rng;
 
 pub fn attempt(x: &mut Explorer<'_>, space: Space, goal: &[f64]) -> Result<Attempt, LearnerError> {
-    let p_random = x.random_probability(x.memory.nearest_distance(space, goal));
+    let memory = x.memory;
+    // While every action has one length (goal babbling's single primitives), M's best is the
+    // nearest action and the regression's neighbours are the k nearest: searched first, they
+    // answer the nearest distance and M without another search (the same answers).
+    let one_length = memory
+        .one_action_length(space)
+        .filter(|_| x.params.regression);
+    let mut neighbours =
+        one_length.map(|len| memory.nearest_actions_of_length(space, goal, len, x.params.k));
+    let p_random = x.random_probability(memory.nearest_distance(space, goal));
     if x.rng.random::<f64>() < p_random {
         return Ok(Attempt::action(x.random_action(x.params.random_length_max)));
     }
-    let memory = x.memory;
     let Some(b) = memory.best_action(space, goal) else {
         return Ok(Attempt::action(x.random_action(x.params.random_length_max)));
     };
     let best = memory.action_of(memory.record(b.id));
     let base = if x.params.regression {
-        let same = memory.nearest_actions_of_length(space, goal, b.len, x.params.k);
+        let same = match neighbours.take() {
+            Some(same) if one_length == Some(b.len) => same,
+            _ => memory.nearest_actions_of_length(space, goal, b.len, x.params.k),
+        };
         regress(x, space, goal, &same, &best).unwrap_or(best)
     } else {
         best
