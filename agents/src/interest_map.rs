@@ -32,6 +32,10 @@ struct Recent {
 
 impl Recent {
     fn push(&mut self, v: f64, window: usize) {
+        if self.values.capacity() == 0 {
+            // Its whole window at once (it grew by reallocation, 4 to 32 values).
+            self.values.reserve_exact(window + 1);
+        }
         self.values.push_back(v);
         self.sum += v;
         if self.values.len() > window {
@@ -355,13 +359,11 @@ impl InterestMap {
         }
     }
 
-    /// Space i's wheel after region r changed (and region `also`, the other half of a split).
-    fn update_wheel(&mut self, i: usize, r: usize, also: Option<usize>) {
+    /// Space i's wheel after region r split into r and `rr`.
+    fn update_wheel(&mut self, i: usize, r: usize, rr: usize) {
         let mut wheel = std::mem::take(&mut self.wheels[i]);
         self.set_weights(&mut wheel, i, r);
-        if let Some(rr) = also {
-            self.set_weights(&mut wheel, i, rr);
-        }
+        self.set_weights(&mut wheel, i, rr);
         self.wheels[i] = wheel;
     }
 
@@ -521,8 +523,15 @@ impl InterestMap {
         if region.points.len() > split {
             split_region(m, node, r, window, min_width, self.n_strategies);
         }
-        let also = (self.maps[i].regions.len() > before).then_some(before);
-        self.update_wheel(i, r, also);
+        if self.maps[i].regions.len() > before {
+            self.update_wheel(i, r, before);
+        } else if let Some(j) = self.served[i].iter().position(|&s| s == strategy) {
+            // Only this strategy's interest in the region changed: its entry alone (setting
+            // the others to what they hold would leave the wheel as it is, at k times the cost).
+            let k = self.served[i].len();
+            let v = self.maps[i].regions[r].interest(strategy);
+            self.wheels[i].set(r * k + j, v);
+        }
     }
 }
 
