@@ -32,10 +32,6 @@ struct Recent {
 
 impl Recent {
     fn push(&mut self, v: f64, window: usize) {
-        if self.values.capacity() == 0 {
-            // Its whole window at once (it grew by reallocation, 4 to 32 values).
-            self.values.reserve_exact(window + 1);
-        }
         self.values.push_back(v);
         self.sum += v;
         if self.values.len() > window {
@@ -612,10 +608,10 @@ fn split_region(
     low_r[dim] = value;
     let mut left = Region::new(old.low, high_l, n_strategies);
     let mut right = Region::new(low_r, old.high, n_strategies);
-    // Either half splits in turn when it holds n points: room for them from the start (it grew
-    // by reallocation, one copy of its points at each doubling).
-    left.points.reserve_exact(n);
-    right.points.reserve_exact(n);
+    // Room for each half's points at once (they were pushed one by one into growing vectors).
+    let below = old.points.iter().filter(|p| p.x[dim] < value).count();
+    left.points.reserve_exact(below);
+    right.points.reserve_exact(n - below);
     for p in &old.points {
         let side = if p.x[dim] < value {
             &mut left
