@@ -88,15 +88,17 @@ impl Lwlr {
         let exponent = |s: &Sample<'_>| -> f64 {
             sq(s.outcome, query) / two_s2 + sq(s.output, base) / (m.max(1) as f64) / two_o2
         };
-        let nearest = samples.iter().map(exponent).fold(f64::INFINITY, f64::min);
+        // Per sample, its w z (the weight times each z): B's column k is the sum of w z y[k].
+        // Each sample's exponent waits in its first slot until the nearest one is known (it
+        // was computed twice, the outputs' distances the larger part).
+        let mut wz: Vec<[f64; N]> = samples.iter().map(|s| [exponent(s); N]).collect();
+        let nearest = wz.iter().map(|e| e[0]).fold(f64::INFINITY, f64::min);
         // Normal equations of the weighted fit, z = [1, outcome - query]; each sum runs over the
         // samples in their order.
         let mut a = SMatrix::<f64, N, N>::zeros();
-        // Per sample, its w z (the weight times each z): B's column k is the sum of w z y[k].
-        let mut wz: Vec<[f64; N]> = Vec::with_capacity(samples.len());
         let mut total = 0.0;
-        for s in samples {
-            let w = (nearest - exponent(s)).exp();
+        for (s, slot) in samples.iter().zip(wz.iter_mut()) {
+            let w = (nearest - slot[0]).exp();
             total += w;
             let mut z = [1.0; N];
             for (zj, (o, q)) in z[1..].iter_mut().zip(s.outcome.iter().zip(query)) {
@@ -108,7 +110,7 @@ impl Lwlr {
                     a[(i, j)] += wzi * zj;
                 }
             }
-            wz.push(wzs);
+            *slot = wzs;
         }
         for j in 1..N {
             a[(j, j)] += self.ridge * total;
