@@ -19,7 +19,7 @@
 use crate::layout;
 use serde::ser::SerializeSeq;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 
 /// Points a leaf holds before it is split (copies of one point excepted).
 const LEAF: usize = 16;
@@ -448,6 +448,9 @@ struct KdTree<const K: usize> {
     /// Depth up to which the tree is left as it grew (a rebuild raises it if the points cannot
     /// be made shallower).
     floor: usize,
+    /// A search's far children waiting (node, parent's lengths, cell offsets), kept from one
+    /// search to the next so that none allocates.
+    waiting: RefCell<Vec<(u32, u32, [f64; K])>>,
 }
 
 impl<const K: usize> KdTree<K> {
@@ -459,6 +462,7 @@ impl<const K: usize> KdTree<K> {
             free: Vec::new(),
             spill: Vec::new(),
             floor: 0,
+            waiting: RefCell::new(Vec::new()),
         }
     }
 
@@ -657,82 +661,125 @@ impl<const K: usize> KdTree<K> {
 
     /// `off[j]`: how far the node's cell is from `q` along coordinate j (0 where `q` is within
     /// its range), so that every point of the cell is at least the sum of their squares away.
+    ///
+    /// Depth first, the near child first, as a recursion would go (the same offers in the same
+    /// order), the far children waiting on a stack with their offsets: a call a node cost more
+    /// than the node's own work.
     fn visit(&self, node: usize, q: &[f64; K], off: [f64; K], len: u32, best: &mut impl Collect) {
-        let n = self.nodes[node];
-        if len != 0 && n.lens & len_bit(len) == 0 {
+        let mut waiting = self.waiting.borrow_mut();
+        waiting.clear();
+        let (mut node, mut off) = (node, off);
+        loop {
+            loop {
+                let n = self.nodes[node];
+                if len != 0 && n.lens & len_bit(len) == 0 {
+                    break;
+                }
+                if let Some(l) = n.as_leaf() {
+                    self.offer_leaf(n, l, q, len, best);
+                    break;
+                }
+                // The far cell is at least |t| away along `dim`. Its bound is summed as a
+                // point's distance is, term for term no larger (rounding is monotone), so that
+                // no point is skipped that could be offered.
+                let (dim, t, near, far) = n.sides(q);
+                let mut far_off = off;
+                far_off[dim] = t;
+                waiting.push((far as u32, n.lens, far_off));
+                node = near;
+            }
+            loop {
+                let Some((far, _, far_off)) = waiting.pop() else {
+                    return;
+                };
+                if !best.beyond(dist2(&far_off, &[0.0; K])) {
+                    (node, off) = (far as usize, far_off);
+                    break;
+                }
+            }
+        }
+    }
+
+    /// [`Self::visit`]'s leaf: its points (of length `len`, unless 0) that `best` can keep.
+    fn offer_leaf(&self, n: Node, l: usize, q: &[f64; K], len: u32, best: &mut impl Collect) {
+        let leaf = &self.leaves[l];
+        if n.uniform() {
+            let d = dist2(&leaf.entries[0].p, q);
+            if !best.beyond(d) {
+                let spill = &self.spill[leaf.spill as usize];
+                if len == 0 {
+                    let inline = leaf.entries[..leaf.len as usize].iter().map(|e| e.idx);
+                    let more = spill.more.iter().map(|&(idx, _)| idx);
+                    best.offer_copies(d, inline.chain(more));
+                } else {
+                    best.offer_copies(d, spill.of_length(len).iter().copied());
+                }
+            }
             return;
         }
-        if let Some(l) = n.as_leaf() {
-            if n.uniform() {
-                let leaf = &self.leaves[l];
-                let d = dist2(&leaf.entries[0].p, q);
-                if !best.beyond(d) {
-                    let spill = &self.spill[leaf.spill as usize];
-                    if len == 0 {
-                        let inline = leaf.entries[..leaf.len as usize].iter().map(|e| e.idx);
-                        let more = spill.more.iter().map(|&(idx, _)| idx);
-                        best.offer_copies(d, inline.chain(more));
-                    } else {
-                        best.offer_copies(d, spill.of_length(len).iter().copied());
-                    }
-                }
-                return;
-            }
-            if best.beyond(dist2(&self.boxes[l].offsets(q), &[0.0; K])) {
-                return;
-            }
-            let leaf = &self.leaves[l];
-            for e in &leaf.entries[..leaf.len as usize] {
-                let d = dist2(&e.p, q);
-                if !best.beyond(d) && (len == 0 || e.len == len) {
-                    best.offer(d, e.idx);
-                }
-            }
+        if best.beyond(dist2(&self.boxes[l].offsets(q), &[0.0; K])) {
             return;
         }
-        let (dim, t, near, far) = n.sides(q);
-        self.visit(near, q, off, len, best);
-        // The far cell is at least |t| away along `dim`. Its bound is summed as a point's
-        // distance is, term for term no larger (rounding is monotone), so that no point is
-        // skipped that could be offered.
-        let mut far_off = off;
-        far_off[dim] = t;
-        if !best.beyond(dist2(&far_off, &[0.0; K])) {
-            self.visit(far, q, far_off, len, best);
+        for e in &leaf.entries[..leaf.len as usize] {
+            let d = dist2(&e.p, q);
+            if !best.beyond(d) && (len == 0 || e.len == len) {
+                best.offer(d, e.idx);
+            }
         }
     }
 
     /// M's search: the least candidate of [`PerfCandidate`]'s order, `s.best` being one already.
+    /// Walked as [`Self::visit`] is; a waiting far child keeps its parent's lengths, its first
+    /// test before its node is read.
     fn visit_perf(&self, node: usize, q: &[f64; K], off: [f64; K], s: &mut PerfSearch) {
-        let n = self.nodes[node];
-        if s.beyond(dist2(&off, &[0.0; K]), n.lens) {
-            return;
-        }
-        if let Some(l) = n.as_leaf() {
-            let leaf = &self.leaves[l];
-            if n.uniform() {
-                // Every copy is at one distance: of each length the first stored.
-                let d = dist2(&leaf.entries[0].p, q);
-                for (len, copies) in &self.spill[leaf.spill as usize].by_len {
-                    s.offer(d, *len, copies[0]);
+        let mut waiting = self.waiting.borrow_mut();
+        waiting.clear();
+        let (mut node, mut off) = (node, off);
+        loop {
+            loop {
+                let n = self.nodes[node];
+                if s.beyond(dist2(&off, &[0.0; K]), n.lens) {
+                    break;
                 }
-                return;
+                if let Some(l) = n.as_leaf() {
+                    self.offer_leaf_perf(n, l, q, s);
+                    break;
+                }
+                let (dim, t, near, far) = n.sides(q);
+                let mut far_off = off;
+                far_off[dim] = t;
+                waiting.push((far as u32, n.lens, far_off));
+                node = near;
             }
-            if s.beyond(dist2(&self.boxes[l].offsets(q), &[0.0; K]), n.lens) {
-                return;
+            loop {
+                let Some((far, lens, far_off)) = waiting.pop() else {
+                    return;
+                };
+                // The parent's lengths hold the far child's: a first test before reading it.
+                if !s.beyond(dist2(&far_off, &[0.0; K]), lens) {
+                    (node, off) = (far as usize, far_off);
+                    break;
+                }
             }
-            for e in &leaf.entries[..leaf.len as usize] {
-                s.offer(dist2(&e.p, q), e.len, e.idx);
+        }
+    }
+
+    /// [`Self::visit_perf`]'s leaf.
+    fn offer_leaf_perf(&self, n: Node, l: usize, q: &[f64; K], s: &mut PerfSearch) {
+        let leaf = &self.leaves[l];
+        if n.uniform() {
+            // Every copy is at one distance: of each length the first stored.
+            let d = dist2(&leaf.entries[0].p, q);
+            for (len, copies) in &self.spill[leaf.spill as usize].by_len {
+                s.offer(d, *len, copies[0]);
             }
             return;
         }
-        let (dim, t, near, far) = n.sides(q);
-        self.visit_perf(near, q, off, s);
-        let mut far_off = off;
-        far_off[dim] = t;
-        // This node's lengths hold the far child's: a first test before reading it.
-        if !s.beyond(dist2(&far_off, &[0.0; K]), n.lens) {
-            self.visit_perf(far, q, far_off, s);
+        if s.beyond(dist2(&self.boxes[l].offsets(q), &[0.0; K]), n.lens) {
+            return;
+        }
+        for e in &leaf.entries[..leaf.len as usize] {
+            s.offer(dist2(&e.p, q), e.len, e.idx);
         }
     }
 }
