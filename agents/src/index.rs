@@ -72,6 +72,7 @@ impl Collect for Nearest {
         d2 > self.bound
     }
 
+    #[inline(always)]
     fn offer(&mut self, d2: f64, idx: u32) {
         let c = (d2, idx as usize);
         let mut at = self.found.len();
