@@ -662,22 +662,30 @@ impl<const K: usize> KdTree<K> {
 
     /// `off[j]`: how far the node's cell is from `q` along coordinate j (0 where `q` is within
     /// its range), so that every point of the cell is at least the sum of their squares away.
-    ///
-    /// Depth first, the near child first, as a recursion would go (the same offers in the same
-    /// order), the far children waiting on a stack with their offsets: a call a node cost more
-    /// than the node's own work.
     fn visit(&self, node: usize, q: &[f64; K], off: [f64; K], len: u32, best: &mut impl Collect) {
+        self.walk(node, q, off, &mut Offers { len, best });
+    }
+
+    /// M's search: the least candidate of [`PerfCandidate`]'s order, `s.best` being one already.
+    fn visit_perf(&self, node: usize, q: &[f64; K], off: [f64; K], s: &mut PerfSearch) {
+        self.walk(node, q, off, s);
+    }
+
+    /// Depth first, the near child first, as a recursion would go (the same offers in the same
+    /// order), the far children waiting on a stack with their parent's lengths and their
+    /// offsets: a call a node cost more than the node's own work.
+    fn walk(&self, node: usize, q: &[f64; K], off: [f64; K], w: &mut impl Walker<K>) {
         let mut waiting = self.waiting.borrow_mut();
         waiting.clear();
         let (mut node, mut off) = (node, off);
         loop {
             loop {
                 let n = self.nodes[node];
-                if len != 0 && n.lens & len_bit(len) == 0 {
+                if w.skip(&n, &off) {
                     break;
                 }
                 if let Some(l) = n.as_leaf() {
-                    self.offer_leaf(n, l, q, len, best);
+                    w.leaf(self, n, l, q);
                     break;
                 }
                 // The far cell is at least |t| away along `dim`. Its bound is summed as a
@@ -690,10 +698,10 @@ impl<const K: usize> KdTree<K> {
                 node = near;
             }
             loop {
-                let Some((far, _, far_off)) = waiting.pop() else {
+                let Some((far, lens, far_off)) = waiting.pop() else {
                     return;
                 };
-                if !best.beyond(dist2(&far_off, &[0.0; K])) {
+                if !w.skip_far(lens, &far_off) {
                     (node, off) = (far as usize, far_off);
                     break;
                 }
@@ -729,42 +737,6 @@ impl<const K: usize> KdTree<K> {
         }
     }
 
-    /// M's search: the least candidate of [`PerfCandidate`]'s order, `s.best` being one already.
-    /// Walked as [`Self::visit`] is; a waiting far child keeps its parent's lengths, its first
-    /// test before its node is read.
-    fn visit_perf(&self, node: usize, q: &[f64; K], off: [f64; K], s: &mut PerfSearch) {
-        let mut waiting = self.waiting.borrow_mut();
-        waiting.clear();
-        let (mut node, mut off) = (node, off);
-        loop {
-            loop {
-                let n = self.nodes[node];
-                if s.beyond(dist2(&off, &[0.0; K]), n.lens) {
-                    break;
-                }
-                if let Some(l) = n.as_leaf() {
-                    self.offer_leaf_perf(n, l, q, s);
-                    break;
-                }
-                let (dim, t, near, far) = n.sides(q);
-                let mut far_off = off;
-                far_off[dim] = t;
-                waiting.push((far as u32, n.lens, far_off));
-                node = near;
-            }
-            loop {
-                let Some((far, lens, far_off)) = waiting.pop() else {
-                    return;
-                };
-                // The parent's lengths hold the far child's: a first test before reading it.
-                if !s.beyond(dist2(&far_off, &[0.0; K]), lens) {
-                    (node, off) = (far as usize, far_off);
-                    break;
-                }
-            }
-        }
-    }
-
     /// [`Self::visit_perf`]'s leaf.
     fn offer_leaf_perf(&self, n: Node, l: usize, q: &[f64; K], s: &mut PerfSearch) {
         let leaf = &self.leaves[l];
@@ -782,6 +754,51 @@ impl<const K: usize> KdTree<K> {
         for e in &leaf.entries[..leaf.len as usize] {
             s.offer(dist2(&e.p, q), e.len, e.idx);
         }
+    }
+}
+
+/// What [`KdTree::walk`] asks of a search.
+trait Walker<const K: usize> {
+    /// Whether nothing under node `n`, its cell `off` away, can be kept.
+    fn skip(&self, n: &Node, off: &[f64; K]) -> bool;
+    /// Whether nothing under a far child `off` away, of a node of lengths `lens`, can be kept:
+    /// tested before the child's node is read.
+    fn skip_far(&self, lens: u32, off: &[f64; K]) -> bool;
+    fn leaf(&mut self, tree: &KdTree<K>, n: Node, l: usize, q: &[f64; K]);
+}
+
+/// The nearest searches' walk: every point (of length `len`, unless 0) `best` can keep.
+struct Offers<'a, C> {
+    len: u32,
+    best: &'a mut C,
+}
+
+impl<const K: usize, C: Collect> Walker<K> for Offers<'_, C> {
+    fn skip(&self, n: &Node, _: &[f64; K]) -> bool {
+        self.len != 0 && n.lens & len_bit(self.len) == 0
+    }
+
+    fn skip_far(&self, _: u32, off: &[f64; K]) -> bool {
+        self.best.beyond(dist2(off, &[0.0; K]))
+    }
+
+    fn leaf(&mut self, tree: &KdTree<K>, n: Node, l: usize, q: &[f64; K]) {
+        tree.offer_leaf(n, l, q, self.len, self.best);
+    }
+}
+
+impl<const K: usize> Walker<K> for PerfSearch<'_> {
+    fn skip(&self, n: &Node, off: &[f64; K]) -> bool {
+        self.beyond(dist2(off, &[0.0; K]), n.lens)
+    }
+
+    /// The parent's lengths hold the far child's.
+    fn skip_far(&self, lens: u32, off: &[f64; K]) -> bool {
+        self.beyond(dist2(off, &[0.0; K]), lens)
+    }
+
+    fn leaf(&mut self, tree: &KdTree<K>, n: Node, l: usize, q: &[f64; K]) {
+        tree.offer_leaf_perf(n, l, q, self);
     }
 }
 
