@@ -926,26 +926,21 @@ impl OutcomeIndex {
     /// The `k` nearest points of records of length `len` to `query`, nearest first; ties in
     /// insertion order.
     pub fn nearest_of_length(&self, query: &[f64], len: u32, k: usize) -> Vec<Neighbour> {
-        if k == 0 || len == 0 {
+        if len == 0 {
             return Vec::new();
         }
-        let mut best = Nearest::new(k);
-        self.search_of_length(query, len, &mut best);
-        self.neighbours(best)
+        self.neighbours(self.k_nearest(query, len, k))
     }
 
     /// [`Self::nearest`] that also remembers its first answer as the nearest point to `query`
     /// (what [`Self::nearest_one_at`] and [`Self::remembered_nearest_at`] then give without a
     /// search): the caller that will ask both questions of one point pays one search.
     pub fn nearest_remembering(&self, query: &[f64], k: usize) -> Vec<Neighbour> {
-        if k == 0 {
-            return Vec::new();
+        let best = self.k_nearest(query, 0, k);
+        if k > 0 {
+            let nearest = best.found.first().copied();
+            self.last_one.set(Some((self.padded(query), nearest)));
         }
-        let mut best = Nearest::new(k);
-        self.search(query, &mut best);
-        let mut q = [0.0; 4];
-        q[..self.dims].copy_from_slice(&query[..self.dims]);
-        self.last_one.set(Some((q, best.found.first().copied())));
         self.neighbours(best)
     }
 
@@ -960,8 +955,7 @@ impl OutcomeIndex {
         d_min: f64,
         seed: Option<PerfCandidate>,
     ) -> Option<PerfCandidate> {
-        let mut q = [0.0; 4];
-        q[..self.dims].copy_from_slice(&query[..self.dims]);
+        let q = self.padded(query);
         let mut s = PerfSearch {
             weights,
             d_min,
@@ -992,12 +986,24 @@ impl OutcomeIndex {
 
     /// The `k` nearest points to `query`, nearest first; ties in insertion order.
     pub fn nearest(&self, query: &[f64], k: usize) -> Vec<Neighbour> {
-        if k == 0 {
-            return Vec::new();
-        }
+        self.neighbours(self.k_nearest(query, 0, k))
+    }
+
+    /// The `k` nearest points of records of length `len` (of every point if 0), collected;
+    /// none for k = 0.
+    fn k_nearest(&self, query: &[f64], len: u32, k: usize) -> Nearest {
         let mut best = Nearest::new(k);
-        self.search(query, &mut best);
-        self.neighbours(best)
+        if k > 0 {
+            self.search_of_length(query, len, &mut best);
+        }
+        best
+    }
+
+    /// `query`'s coordinates in the index's 4-wide form (zeros past its dimensions).
+    fn padded(&self, query: &[f64]) -> [f64; 4] {
+        let mut q = [0.0; 4];
+        q[..self.dims].copy_from_slice(&query[..self.dims]);
+        q
     }
 
     /// Offers `best` every point that can be among its k, in any order: it keeps them in
@@ -1011,8 +1017,7 @@ impl OutcomeIndex {
         if self.points.is_empty() {
             return;
         }
-        let mut q = [0.0; 4];
-        q[..self.dims].copy_from_slice(&query[..self.dims]);
+        let q = self.padded(query);
         match &self.tree {
             Tree::D2(t) => t.search(&to_k(&q), len, best),
             Tree::D3(t) => t.search(&to_k(&q), len, best),
@@ -1028,8 +1033,7 @@ impl OutcomeIndex {
 
     /// [`Self::nearest_one`] and the point's insertion index (its place in [`Self::entries`]).
     pub fn nearest_one_at(&self, query: &[f64]) -> Option<(Neighbour, usize)> {
-        let mut q = [0.0; 4];
-        q[..self.dims].copy_from_slice(&query[..self.dims]);
+        let q = self.padded(query);
         let found = match self.last_one.get() {
             // The same coordinates (-0 and +0 give the same distances).
             Some((last, found)) if last == q => found,
@@ -1046,8 +1050,7 @@ impl OutcomeIndex {
     /// [`Self::nearest_one_at`] if it is the last nearest-one query's answer (no search):
     /// `Some(None)` for an empty index.
     pub fn remembered_nearest_at(&self, query: &[f64]) -> Option<Option<(Neighbour, usize)>> {
-        let mut q = [0.0; 4];
-        q[..self.dims].copy_from_slice(&query[..self.dims]);
+        let q = self.padded(query);
         match self.last_one.get() {
             Some((last, found)) if last == q => {
                 Some(found.map(|(d, idx)| (self.neighbour(d, idx), idx)))

@@ -17,7 +17,7 @@ pub fn attempt(x: &mut Explorer<'_>, space: Space, goal: &[f64]) -> Result<Attem
     let one_length = memory
         .one_action_length(space)
         .filter(|_| x.params.regression);
-    let mut neighbours =
+    let neighbours =
         one_length.map(|len| memory.nearest_actions_of_length(space, goal, len, x.params.k));
     let p_random = x.random_probability(memory.nearest_distance(space, goal));
     if x.rng.random::<f64>() < p_random {
@@ -28,7 +28,7 @@ pub fn attempt(x: &mut Explorer<'_>, space: Space, goal: &[f64]) -> Result<Attem
     };
     let best = memory.action_of(memory.record(b.id));
     let base = if x.params.regression {
-        let same = match neighbours.take() {
+        let same = match neighbours {
             Some(same) if one_length == Some(b.len) => same,
             _ => memory.nearest_actions_of_length(space, goal, b.len, x.params.k),
         };
