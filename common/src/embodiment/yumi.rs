@@ -6,9 +6,9 @@
 //! floor is a collision. The narrow phase uses parry (rapier3d's geometry) after an AABB cull.
 
 use super::{Embodiment, PrimitiveEnd, Trajectory};
-use crate::dmp::{Dmp, DmpIntegrator, DmpParams};
+use crate::dmp::{to_lanes, DmpParams, Dmps, Lane, LANES};
 use crate::robot::kinematics::advance_sin_cos;
-use crate::robot::{Chain, Frame, JointLimits};
+use crate::robot::{Chain, Frame};
 use crate::table::TableConfig;
 use nalgebra::Vector3;
 use rand::RngCore;
@@ -139,11 +139,12 @@ pub struct YumiSpec {
 #[derive(Debug, Clone)]
 pub struct YumiArm {
     spec: YumiSpec,
-    limits: Vec<JointLimits>,
     /// Per movable joint, how far from its pivot any point the contact tests look at can be
     /// (the lengths of the links after it, plus a box's own reach): turning the joint by d moves
-    /// no such point more than d times this.
-    reach: Vec<f64>,
+    /// no such point more than d times this. In lanes, as the primitive's joints.
+    reach: Vec<Lane>,
+    /// Each movable joint's range (lower, upper).
+    range: Vec<(f64, f64)>,
     tip: usize,
     table: Obstacle,
     body: Obstacle,
@@ -208,8 +209,13 @@ impl YumiArm {
             [10.0, 10.0, spec.floor_z],
         );
         YumiArm {
-            limits: spec.chain.limits(),
-            reach: reach(&spec),
+            range: spec
+                .chain
+                .limits()
+                .iter()
+                .map(|l| (l.lower, l.upper))
+                .collect(),
+            reach: to_lanes(reach(&spec), spec.chain.dof(), 0.0),
             tip: spec.chain.joints().len() - 1,
             table,
             body,
@@ -440,92 +446,83 @@ impl YumiArm {
         skip_clear: bool,
     ) -> PrimitiveEnd {
         let map = &self.spec.params;
-        let mut dmps: Vec<Dmp> = state
-            .iter()
-            .enumerate()
-            .map(|(j, &x0)| {
-                Dmp::new(
-                    x0,
-                    map.goal(j, primitive[2 * j + 1]),
-                    map.weight(primitive[2 * j]),
-                )
-            })
+        let dof = state.len();
+        let goals: Vec<f64> = (0..dof)
+            .map(|j| map.goal(j, primitive[2 * j + 1]))
             .collect();
-        let mut integ = DmpIntegrator::new(self.spec.dmp);
+        let weights: Vec<f64> = (0..dof).map(|j| map.weight(primitive[2 * j])).collect();
+        let mut dmps = Dmps::new(&self.spec.dmp, state, &goals, &weights, &self.range);
         let mut frames = self.spec.chain.frames_buf();
-        let mut q = state.to_vec();
-        let mut prev_q = q.clone();
-        let mut sc: Vec<(f64, f64)> = q.iter().map(|a| a.sin_cos()).collect();
-        let mut prev_sc = sc.clone();
-        self.spec.chain.link_poses_trig(&q, &sc, &mut frames);
+        // The joints' sines and cosines, now and the step before, in lanes as the DMPs.
+        let (sin, cos): (Vec<f64>, Vec<f64>) = state.iter().map(|a| a.sin_cos()).unzip();
+        let mut sin = to_lanes(sin, dof, 0.0);
+        let mut cos = to_lanes(cos, dof, 1.0);
+        let (mut prev_sin, mut prev_cos) = (sin.clone(), cos.clone());
+        let fk = |q: &[f64], sin: &[Lane], cos: &[Lane], frames: &mut [Frame]| {
+            let (s, c) = (sin.as_flattened(), cos.as_flattened());
+            self.spec.chain.link_poses_trig(q, s, c, frames);
+        };
+        fk(dmps.position(), &sin, &cos, &mut frames);
         let mut prev_tip = frames[self.tip].pos;
         let table = &self.spec.table;
         // The last pose whose frames were computed, and how far its shapes were from any
         // contact: while the joints have not turned enough since to move a point that far
         // ([`YumiArm::reach`]), every test below would pass, and the pose is not computed.
-        let mut anchor = q.clone();
+        let mut anchor = dmps.lanes().to_vec();
         let mut clearance = self.contacts::<true>(&frames).1;
         let mut skipped = false;
         for _ in 0..self.spec.dmp.steps() {
-            prev_q.copy_from_slice(&q);
-            prev_sc.copy_from_slice(&sc);
-            integ.step(&mut dmps);
-            for (((d, qj), lim), t) in dmps
-                .iter_mut()
-                .zip(q.iter_mut())
-                .zip(&self.limits)
-                .zip(sc.iter_mut())
-            {
-                if d.x < lim.lower || d.x > lim.upper {
-                    d.x = d.x.clamp(lim.lower, lim.upper);
-                    d.v = 0.0;
+            dmps.step();
+            let (x, px) = (dmps.lanes(), dmps.prev_lanes());
+            let mut moved = [0.0; LANES];
+            for i in 0..x.len() {
+                prev_sin[i] = sin[i];
+                prev_cos[i] = cos[i];
+                advance_sin_cos(&mut sin[i], &mut cos[i], &x[i], &px[i]);
+                for l in 0..LANES {
+                    moved[l] += (x[i][l] - anchor[i][l]).abs() * self.reach[i][l];
                 }
-                *t = advance_sin_cos(*t, d.x, d.x - *qj);
-                *qj = d.x;
             }
+            let q = dmps.position();
             if let Some(t) = trace.as_deref_mut() {
-                t.push(q.clone());
+                t.push(q.to_vec());
             }
-            let moved: f64 = (q.iter().zip(&anchor).zip(&self.reach))
-                .map(|((a, b), r)| (a - b).abs() * r)
-                .sum();
+            let moved: f64 = moved.iter().sum();
             // A margin far above the rounding of either side.
             if skip_clear && moved + CLEARANCE_MARGIN < clearance {
                 skipped = true;
                 continue;
             }
-            self.spec.chain.link_poses_trig(&q, &sc, &mut frames);
+            fk(q, &sin, &cos, &mut frames);
             let tip = frames[self.tip].pos;
             if skipped && tip.z < table.z {
                 // A crossing's point needs the tip of the step before, not computed then.
-                self.spec
-                    .chain
-                    .link_poses_trig(&prev_q, &prev_sc, &mut frames);
+                fk(dmps.prev_position(), &prev_sin, &prev_cos, &mut frames);
                 prev_tip = frames[self.tip].pos;
-                self.spec.chain.link_poses_trig(&q, &sc, &mut frames);
+                fk(q, &sin, &cos, &mut frames);
             }
             skipped = false;
             if let Some(p) =
                 table.crossing([prev_tip.x, prev_tip.y, prev_tip.z], [tip.x, tip.y, tip.z])
             {
                 if self.first_contact_except_tip(&frames) {
-                    state.copy_from_slice(&q);
+                    state.copy_from_slice(q);
                     return PrimitiveEnd::Collision;
                 }
                 // The table stops the arm at its last pose above the top.
-                state.copy_from_slice(&prev_q);
+                state.copy_from_slice(dmps.prev_position());
                 return PrimitiveEnd::Touch(p);
             }
             let (contact, c) = self.contacts::<true>(&frames);
             if contact.is_some() {
-                state.copy_from_slice(&q);
+                state.copy_from_slice(q);
                 return PrimitiveEnd::Collision;
             }
-            anchor.copy_from_slice(&q);
+            anchor.copy_from_slice(x);
             clearance = c;
             prev_tip = tip;
         }
-        state.copy_from_slice(&q);
+        state.copy_from_slice(dmps.position());
         PrimitiveEnd::Air
     }
 

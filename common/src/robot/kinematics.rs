@@ -1,5 +1,6 @@
 //! Forward kinematics of a serial chain: the pose of every link for a vector of joint angles.
 
+use crate::dmp::{Lane, LANES};
 use nalgebra::{
     Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3,
 };
@@ -222,23 +223,23 @@ impl Chain {
     /// Poses in the base frame of every joint's child link, written into `frames`
     /// (one per entry of [`Chain::joints`]). `q` holds the movable joints' angles.
     pub fn link_poses(&self, q: &[f64], frames: &mut [Frame]) {
-        let mut sc = [(0.0, 1.0); 16];
-        if q.len() <= sc.len() {
-            for (t, a) in sc.iter_mut().zip(q) {
-                *t = a.sin_cos();
+        let (mut sin, mut cos) = ([0.0; 16], [1.0; 16]);
+        if q.len() <= sin.len() {
+            for ((s, c), a) in sin.iter_mut().zip(&mut cos).zip(q) {
+                (*s, *c) = a.sin_cos();
             }
-            self.link_poses_trig(q, &sc[..q.len()], frames);
+            self.link_poses_trig(q, &sin[..q.len()], &cos[..q.len()], frames);
         } else {
-            let sc: Vec<(f64, f64)> = q.iter().map(|a| a.sin_cos()).collect();
-            self.link_poses_trig(q, &sc, frames);
+            let (sin, cos): (Vec<f64>, Vec<f64>) = q.iter().map(|a| a.sin_cos()).unzip();
+            self.link_poses_trig(q, &sin, &cos, frames);
         }
     }
 
-    /// [`Chain::link_poses`] with the angles' (sin, cos) given, for callers that update them
-    /// incrementally along a trajectory (see [`advance_sin_cos`]).
-    pub fn link_poses_trig(&self, q: &[f64], sc: &[(f64, f64)], frames: &mut [Frame]) {
+    /// [`Chain::link_poses`] with the angles' sines and cosines given, for callers that update
+    /// them incrementally along a trajectory (see [`advance_sin_cos`]).
+    pub fn link_poses_trig(&self, q: &[f64], sin: &[f64], cos: &[f64], frames: &mut [Frame]) {
         debug_assert_eq!(q.len(), self.dof);
-        debug_assert_eq!(sc.len(), self.dof);
+        debug_assert!(sin.len() >= self.dof && cos.len() >= self.dof);
         debug_assert_eq!(frames.len(), self.joints.len());
         let mut pose = Frame::identity();
         let mut qi = 0;
@@ -248,7 +249,7 @@ impl Chain {
             pose = shape.then(&pose, origin);
             if let JointKind::Revolute { axis, .. } = &joint.kind {
                 let angle = q[qi];
-                let (s, c) = sc[qi];
+                let (s, c) = (sin[qi], cos[qi]);
                 qi += 1;
                 if *about_z {
                     // R Rz(q): only the first two columns change.
@@ -286,15 +287,12 @@ impl Chain {
     }
 }
 
-/// (sin, cos) of `a + d` from those of `a`: exact to rounding for |d| < 0.2 by the angle-sum
-/// formulas with Taylor series of d (terms to d^9), a fresh `sin_cos` otherwise. Four times
-/// cheaper than `sin_cos` for the small steps of a DMP.
+/// The sines and cosines of angles `x`, one lane of four, from those of `prev` (`sin`, `cos`):
+/// exact to rounding for steps |x - prev| < 0.2 by the angle-sum formulas with Taylor series of
+/// the step (terms to its 9th power), a fresh `sin_cos` otherwise. Four times cheaper than
+/// `sin_cos` for the small steps of a DMP, and vector arithmetic across the lane.
 #[inline]
-pub fn advance_sin_cos(sc: (f64, f64), a_new: f64, d: f64) -> (f64, f64) {
-    if d.abs() >= 0.2 {
-        return a_new.sin_cos();
-    }
-    let d2 = d * d;
+pub fn advance_sin_cos(sin: &mut Lane, cos: &mut Lane, x: &Lane, prev: &Lane) {
     // Horner forms with constant coefficients: multiplications only.
     const S: [f64; 5] = [1.0, -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0];
     const C: [f64; 6] = [
@@ -305,10 +303,28 @@ pub fn advance_sin_cos(sc: (f64, f64), a_new: f64, d: f64) -> (f64, f64) {
         1.0 / 40320.0,
         -1.0 / 3628800.0,
     ];
-    let sd = d * (S[0] + d2 * (S[1] + d2 * (S[2] + d2 * (S[3] + d2 * S[4]))));
-    let cd = C[0] + d2 * (C[1] + d2 * (C[2] + d2 * (C[3] + d2 * (C[4] + d2 * C[5]))));
-    let (s, c) = sc;
-    (s * cd + c * sd, c * cd - s * sd)
+    // Copies, so that the compiler sees that nothing aliases (and makes vector instructions
+    // of the lane).
+    let (x, prev, s0, c0) = (*x, *prev, *sin, *cos);
+    let (mut ns, mut nc) = ([0.0; LANES], [0.0; LANES]);
+    let mut far = false;
+    for l in 0..LANES {
+        let d = x[l] - prev[l];
+        let d2 = d * d;
+        let sd = d * (S[0] + d2 * (S[1] + d2 * (S[2] + d2 * (S[3] + d2 * S[4]))));
+        let cd = C[0] + d2 * (C[1] + d2 * (C[2] + d2 * (C[3] + d2 * (C[4] + d2 * C[5]))));
+        ns[l] = s0[l] * cd + c0[l] * sd;
+        nc[l] = c0[l] * cd - s0[l] * sd;
+        far |= d.abs() >= 0.2;
+    }
+    (*sin, *cos) = (ns, nc);
+    if far {
+        for l in 0..LANES {
+            if (x[l] - prev[l]).abs() >= 0.2 {
+                (sin[l], cos[l]) = x[l].sin_cos();
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -379,18 +395,25 @@ mod tests {
 
     #[test]
     fn advancing_sin_cos_matches_sin_cos() {
-        let mut a: f64 = 0.3;
-        let mut sc = a.sin_cos();
+        let mut a: Lane = [0.3, -1.0, 2.0, 0.0];
+        let (mut sin, mut cos) = (a.map(f64::sin), a.map(f64::cos));
         for i in 0..10_000 {
-            let d = 0.19 * ((i as f64) * 0.37).sin();
-            a += d;
-            sc = advance_sin_cos(sc, a, d);
+            let prev = a;
+            for (l, x) in a.iter_mut().enumerate() {
+                // Steps under 0.2, and one lane jumping now and then.
+                let jump = if l == 3 && i % 100 == 0 { 1.0 } else { 0.0 };
+                *x += 0.19 * ((i as f64) * 0.37 + l as f64).sin() + jump;
+            }
+            advance_sin_cos(&mut sin, &mut cos, &a, &prev);
         }
-        let (s, c) = a.sin_cos();
-        assert!(
-            (sc.0 - s).abs() < 1e-12 && (sc.1 - c).abs() < 1e-12,
-            "{sc:?} vs {:?}",
-            (s, c)
-        );
+        for l in 0..LANES {
+            let (s, c) = a[l].sin_cos();
+            assert!(
+                (sin[l] - s).abs() < 1e-12 && (cos[l] - c).abs() < 1e-12,
+                "lane {l}: {} {} vs {s} {c}",
+                sin[l],
+                cos[l]
+            );
+        }
     }
 }
