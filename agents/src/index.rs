@@ -373,6 +373,11 @@ impl Weights {
         }
         Weights { of, from_bit }
     }
+
+    /// gamma^n, if n is not beyond the longest length these weights were made for.
+    pub(crate) fn of(&self, n: usize) -> Option<f64> {
+        self.of.get(n).copied()
+    }
 }
 
 /// M's candidate: (perf, length, squared distance, insertion index), least first in that order.

@@ -19,7 +19,7 @@
 //! brute force would find it.
 
 use crate::index::{Neighbour, OutcomeIndex, PerfCandidate, Weights};
-use std::cell::RefCell;
+use std::cell::{Ref, RefCell};
 
 /// One outcome space's records.
 #[derive(Debug)]
@@ -106,12 +106,32 @@ impl PerfIndex {
         self.one_length.map(|n| n as usize)
     }
 
+    /// gamma^len, as `gamma.powf(len as f64)` computes it (a record's weight in its perf): from
+    /// the weights the searches keep, where they reach that length.
+    pub fn weight(&self, gamma: f64, len: usize) -> f64 {
+        let kept = self.weights(gamma).of(len);
+        kept.unwrap_or_else(|| gamma.powf(len as f64))
+    }
+
+    /// The weights for `gamma` up to the longest length stored, made again when either changed.
+    fn weights(&self, gamma: f64) -> Ref<'_, Weights> {
+        let longest = self.all.longest();
+        let kept = matches!(&*self.weights.borrow(), Some((g, l, _)) if *g == gamma.to_bits() && *l == longest);
+        if !kept {
+            *self.weights.borrow_mut() =
+                Some((gamma.to_bits(), longest, Weights::new(gamma, longest)));
+        }
+        Ref::map(self.weights.borrow(), |w| &w.as_ref().expect("just made").2)
+    }
+
     /// The record of least perf = d * gamma^len, exactly; on a tie the shorter one, then the
     /// nearer (two distances can round to one perf), then the earlier stored one.
     pub fn best(&self, query: &[f64], gamma: f64) -> Option<Best> {
+        let weights = self.weights(gamma);
         let seed = |(nearest, at): (Neighbour, usize)| {
             let len = self.all.len_at(at);
-            let perf = nearest.dist2.sqrt() * gamma.powf(len as f64);
+            let weight = weights.of(len as usize);
+            let perf = nearest.dist2.sqrt() * weight.unwrap_or_else(|| gamma.powf(len as f64));
             PerfCandidate {
                 perf,
                 len,
@@ -131,15 +151,7 @@ impl PerfIndex {
                 Some(Some(n)) => (Some(seed(n)), n.0.dist2.sqrt()),
                 None => (None, 0.0),
             };
-            let longest = self.all.longest();
-            let mut cache = self.weights.borrow_mut();
-            let fresh =
-                !matches!(&*cache, Some((g, l, _)) if *g == gamma.to_bits() && *l == longest);
-            if fresh {
-                *cache = Some((gamma.to_bits(), longest, Weights::new(gamma, longest)));
-            }
-            let (_, _, weights) = cache.as_ref().expect("just made");
-            self.all.least_perf(query, weights, d_min, seed)?
+            self.all.least_perf(query, &weights, d_min, seed)?
         };
         Some(Best {
             neighbour: self.all.neighbour(found.dist2, found.idx as usize),

@@ -135,6 +135,16 @@ impl Action {
         }
     }
 
+    /// This action with `f` of each parameter in its place, checked as [`Action::new`] checks
+    /// (in place: no allocation).
+    pub fn map_params(mut self, mut f: impl FnMut(f64) -> f64) -> Result<Action, WorldError> {
+        for p in &mut self.params {
+            *p = f(*p);
+        }
+        self.validate()?;
+        Ok(self)
+    }
+
     /// This action followed by `other` (same primitive size).
     pub fn concat(&self, other: &Action) -> Action {
         debug_assert_eq!(self.dim, other.dim);

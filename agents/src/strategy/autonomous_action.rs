@@ -26,38 +26,39 @@ pub fn attempt(x: &mut Explorer<'_>, space: Space, goal: &[f64]) -> Result<Attem
     let Some(b) = memory.best_action(space, goal) else {
         return Ok(Attempt::action(x.random_action(x.params.random_length_max)));
     };
-    let best = memory.action_of(memory.record(b.id));
-    let base = if x.params.regression {
+    let record = memory.record(b.id);
+    let regressed = x.params.regression.then(|| {
         let same = match neighbours {
             Some(same) if one_length == Some(b.len) => same,
             _ => memory.nearest_actions_of_length(space, goal, b.len, x.params.k),
         };
-        regress(x, space, goal, &same, &best).unwrap_or(best)
-    } else {
-        best
-    };
+        regress(x, space, goal, &same, memory.action_params_of(record))
+    });
+    let base = regressed
+        .flatten()
+        .unwrap_or_else(|| memory.action_of(record));
     let noise = x.params.action_noise;
-    Ok(Attempt::action(x.perturb_action(&base, noise)))
+    Ok(Attempt::action(x.perturb_action(base, noise)))
 }
 
-/// The action the neighbours (all of the length of `best`, M's best action) predict at the
-/// goal around `best` ([`crate::regression`]), its parameters kept within [-1, 1].
+/// The action the neighbours (all of the length of `best`, M's best action's parameters)
+/// predict at the goal around `best` ([`crate::regression`]), its parameters kept within
+/// [-1, 1].
 fn regress(
     x: &Explorer<'_>,
     space: Space,
     goal: &[f64],
     cands: &[Candidate],
-    best: &Action,
+    best: &[f64],
 ) -> Option<Action> {
     let memory = x.memory;
-    let outputs: Vec<&[f64]> = cands
+    let outputs = cands
         .iter()
-        .map(|c| memory.action_params_of(memory.record(c.id)))
-        .collect();
-    let predicted = x.regress(space, goal, cands, &outputs, best.params())?;
+        .map(|c| memory.action_params_of(memory.record(c.id)));
+    let predicted = x.regress(space, goal, cands, outputs, best)?;
     let params = predicted
         .into_iter()
         .map(super::perturbation::clamp_unit)
         .collect();
-    Action::new(best.dim(), params).ok()
+    Action::new(x.world.primitive_dim(), params).ok()
 }

@@ -80,8 +80,8 @@ fn regress(
         .iter()
         .map(|c| normalised(&procedure_record(memory, c.id, transferred).procedure))
         .collect();
-    let outputs: Vec<&[f64]> = subgoals.iter().map(Vec::as_slice).collect();
-    let predicted = x.regress(space, goal, &cands, &outputs, &normalised(best))?;
+    let outputs = subgoals.iter().map(Vec::as_slice);
+    let predicted = x.regress(space, goal, &cands, outputs, &normalised(best))?;
     let (first, second) = predicted.split_at(spaces[0].dims());
     let subgoal = |s: Space, n: &[f64]| -> Vec<f64> {
         let n: Vec<f64> = n.iter().map(|v| v.clamp(0.0, 1.0)).collect();

@@ -28,5 +28,5 @@ pub(super) fn imitate(x: &mut Explorer<'_>, action: &Action) -> Result<Attempt, 
         });
     }
     let noise = x.params.mimic_action_noise;
-    Ok(Attempt::action(x.perturb_action(action, noise)))
+    Ok(Attempt::action(x.perturb_action(action.clone(), noise)))
 }

@@ -109,12 +109,12 @@ impl Explorer<'_> {
     /// What the neighbours `cands` (normalised outcomes, with `outputs` what produced each) predict
     /// at `goal` around `base` ([`crate::regression`]): the local regression both autonomous
     /// strategies share.
-    fn regress(
+    fn regress<'o>(
         &self,
         space: Space,
         goal: &[f64],
         cands: &[Candidate],
-        outputs: &[&[f64]],
+        outputs: impl Iterator<Item = &'o [f64]>,
         base: &[f64],
     ) -> Option<Vec<f64>> {
         let d = space.dims();

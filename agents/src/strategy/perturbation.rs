@@ -13,17 +13,14 @@ pub(crate) fn clamp_unit(v: f64) -> f64 {
 
 impl Explorer<'_> {
     /// `action` with N(0, sigma) added to each parameter; itself when sigma is 0.
-    pub(super) fn perturb_action(&mut self, action: &Action, sigma: f64) -> Action {
+    pub(super) fn perturb_action(&mut self, action: Action, sigma: f64) -> Action {
         if sigma <= 0.0 {
-            return action.clone();
+            return action;
         }
         let n = Normal::new(0.0, sigma).expect("sigma is validated finite and > 0");
-        let params: Vec<f64> = action
-            .params()
-            .iter()
-            .map(|v| clamp_unit(v + n.sample(self.rng)))
-            .collect();
-        Action::new(action.dim(), params).expect("clamped parameters stay valid")
+        action
+            .map_params(|v| clamp_unit(v + n.sample(self.rng)))
+            .expect("clamped parameters stay valid")
     }
 
     /// `procedure` with N(0, sigma) added to each normalised subgoal coordinate; itself when
