@@ -427,19 +427,6 @@ impl Learner {
         // index remembers until it is asked another point (the same answer, one search less).
         let goal_before = competence(self.memory.nearest_distance(space, goal), d_thres);
         let steps: Vec<Outcomes> = episode.completed().iter().map(|s| s.outcomes).collect();
-        // Every distinct outcome reached (a space's outcome repeats across steps until it changes),
-        // with the competence it had before this episode.
-        let mut reached: Vec<(Space, Vec<f64>, f64)> = Vec::new();
-        let mut prev = Outcomes::default();
-        for o in &steps {
-            for (s, out) in o.iter() {
-                if prev.get(s) != Some(out) {
-                    let c = competence(self.memory.nearest_distance(s, out.as_slice()), d_thres);
-                    reached.push((s, out.as_slice().to_vec(), c));
-                }
-            }
-            prev = *o;
-        }
         let bounds = self.world.bounds(space);
         let goal_reached = steps
             .iter()
@@ -447,7 +434,36 @@ impl Learner {
             .map(|o| bounds.distance(o.as_slice(), goal))
             .fold(None, |m: Option<f64>, d| Some(m.map_or(d, |m| m.min(d))));
         let goal_after = goal_before.max(competence(goal_reached, d_thres));
-
+        // The interest map's updates first, while the memory is as it was before the episode
+        // (each outcome reached is credited with the competence it had then).
+        if let Some(strategy) = strategy {
+            let cost = self.strategies[strategy].cost;
+            let gn = bounds.normalise(goal);
+            self.map.add(
+                space,
+                &gn[..space.dims()],
+                strategy,
+                interest(goal_before, goal_after, cost),
+            );
+            if self.params.hindsight {
+                // Every distinct outcome reached (a space's outcome repeats across steps
+                // until it changes).
+                let mut prev = Outcomes::default();
+                for o in &steps {
+                    for (s, out) in o.iter() {
+                        if prev.get(s) == Some(out) || !self.world.has_space(s) {
+                            continue;
+                        }
+                        let before = self.memory.nearest_distance(s, out.as_slice());
+                        let before = competence(before, d_thres);
+                        let on = self.world.bounds(s).normalise(out.as_slice());
+                        self.map
+                            .add(s, &on[..s.dims()], strategy, interest(before, 0.0, cost));
+                    }
+                    prev = *o;
+                }
+            }
+        }
         self.memory.add_episode(action, &steps);
         // A procedure that reached nothing can never be found again, and one whose action was
         // cancelled would be carried out into the same cancellation: neither is stored.
@@ -455,27 +471,6 @@ impl Learner {
             if !last.is_empty() && steps.len() == action.len() {
                 self.memory
                     .add_procedure(procedure.clone(), action.len(), *last);
-            }
-        }
-        let Some(strategy) = strategy else {
-            return;
-        };
-        let cost = self.strategies[strategy].cost;
-        let gn = bounds.normalise(goal);
-        self.map.add(
-            space,
-            &gn[..space.dims()],
-            strategy,
-            interest(goal_before, goal_after, cost),
-        );
-        if !self.params.hindsight {
-            return;
-        }
-        for (s, o, before) in reached {
-            if self.world.has_space(s) {
-                let on = self.world.bounds(s).normalise(&o);
-                self.map
-                    .add(s, &on[..s.dims()], strategy, interest(before, 0.0, cost));
             }
         }
     }

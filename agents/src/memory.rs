@@ -23,6 +23,7 @@ use common::teacher::Procedure;
 use common::{Action, Outcome, Outcomes, Space};
 use foldhash::HashMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use std::collections::hash_map::Entry;
 use std::collections::BTreeMap;
 
 /// One step of an executed action: the prefix of `len` primitives of episode `episode`. Its
@@ -158,14 +159,34 @@ impl From<Best> for Candidate {
 }
 
 /// The exact key of a normalised outcome of a space (-0 and +0 alike).
-type OutcomeKey = (usize, [u64; MAX_DIMS]);
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct OutcomeKey {
+    space: usize,
+    bits: [u64; MAX_DIMS],
+}
+
+/// Hashed as two 128-bit words and the space: a hasher takes each in one multiplication, where
+/// an array of words is hashed as a slice of bytes (foldhash's long-input path, several times
+/// the work; the key is hashed two or three times an episode).
+impl std::hash::Hash for OutcomeKey {
+    fn hash<H: std::hash::Hasher>(&self, h: &mut H) {
+        const _: () = assert!(MAX_DIMS == 4, "OutcomeKey hashes four coordinates");
+        let [a, b, c, d] = self.bits.map(u128::from);
+        h.write_u128(a | b << 64);
+        h.write_u128(c | d << 64);
+        h.write_usize(self.space);
+    }
+}
 
 fn outcome_key(s: Space, normalised: &[f64]) -> OutcomeKey {
     let mut bits = [0u64; MAX_DIMS];
     for (b, v) in bits.iter_mut().zip(&normalised[..s.dims()]) {
         *b = (v + 0.0).to_bits();
     }
-    (s.index(), bits)
+    OutcomeKey {
+        space: s.index(),
+        bits,
+    }
 }
 
 /// The key of a per-pair procedure index: (outcome space, first subgoal's space, second's).
@@ -347,11 +368,13 @@ impl Memory {
             let len = (i + 1) as u32;
             for (s, out) in o.iter() {
                 let n = self.normalise(s, out.as_slice());
-                let key = outcome_key(s, &n);
-                if self.shortest.get(&key).is_some_and(|&l| l <= len) {
-                    continue;
+                match self.shortest.entry(outcome_key(s, &n)) {
+                    Entry::Occupied(e) if *e.get() <= len => continue,
+                    Entry::Occupied(mut e) => *e.get_mut() = len,
+                    Entry::Vacant(e) => {
+                        e.insert(len);
+                    }
                 }
-                self.shortest.insert(key, len);
                 self.action_index[s.index()].insert(&n, id, len as usize);
             }
             self.records.push(Record { episode, len });
@@ -532,8 +555,9 @@ impl Memory {
         len: usize,
         k: usize,
     ) -> Vec<Candidate> {
-        let weight = self.gamma.powf(len as f64);
-        self.action_index[s.index()]
+        let index = &self.action_index[s.index()];
+        let weight = index.weight(self.gamma, len);
+        index
             .nearest_of_length(&self.normalise(s, goal), len, k)
             .into_iter()
             .map(|n| {
