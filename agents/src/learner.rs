@@ -426,10 +426,10 @@ impl Learner {
         // Asked first: the strategy has just asked for the goal's nearest outcome, which the
         // index remembers until it is asked another point (the same answer, one search less).
         let goal_before = competence(self.memory.nearest_distance(space, goal), d_thres);
-        let steps: Vec<Outcomes> = episode.completed().iter().map(|s| s.outcomes).collect();
+        let steps = episode.completed();
+        let outcomes = || steps.iter().map(|s| &s.outcomes);
         let bounds = self.world.bounds(space);
-        let goal_reached = steps
-            .iter()
+        let goal_reached = outcomes()
             .filter_map(|o| o.get(space))
             .map(|o| bounds.distance(o.as_slice(), goal))
             .fold(None, |m: Option<f64>, d| Some(m.map_or(d, |m| m.min(d))));
@@ -449,7 +449,7 @@ impl Learner {
                 // Every distinct outcome reached (a space's outcome repeats across steps
                 // until it changes).
                 let mut prev = Outcomes::default();
-                for o in &steps {
+                for o in outcomes() {
                     for (s, out) in o.iter() {
                         if prev.get(s) == Some(out) || !self.world.has_space(s) {
                             continue;
@@ -464,10 +464,10 @@ impl Learner {
                 }
             }
         }
-        self.memory.add_episode(action, &steps);
+        self.memory.add_episode(action, outcomes());
         // A procedure that reached nothing can never be found again, and one whose action was
         // cancelled would be carried out into the same cancellation: neither is stored.
-        if let (Some(procedure), Some(last)) = (procedure, steps.last()) {
+        if let (Some(procedure), Some(last)) = (procedure, steps.last().map(|s| &s.outcomes)) {
             if !last.is_empty() && steps.len() == action.len() {
                 self.memory
                     .add_procedure(procedure.clone(), action.len(), *last);

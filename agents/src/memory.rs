@@ -360,10 +360,14 @@ impl Memory {
     /// A step's outcome in a space is indexed only when no step as short or shorter reached
     /// exactly that point before (of this action, the step before; of any other), as this
     /// module's documentation says why.
-    pub fn add_episode(&mut self, action: &Action, steps: &[Outcomes]) {
+    pub fn add_episode<'o>(
+        &mut self,
+        action: &Action,
+        steps: impl IntoIterator<Item = &'o Outcomes>,
+    ) {
         let episode = self.actions.len() as u32;
         self.actions.push(action.clone());
-        for (i, o) in steps.iter().enumerate() {
+        for (i, o) in steps.into_iter().enumerate() {
             let id = self.records.len() as u32;
             let len = (i + 1) as u32;
             for (s, out) in o.iter() {
