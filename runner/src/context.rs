@@ -34,10 +34,11 @@ pub struct RunSpec {
     pub execution_sample: usize,
 }
 
-/// One row of choices.csv: the iteration, the goal's space, the strategy whose episode it was,
-/// and the teacher the learner chose that gave no demonstration ("" when none: see
+/// One row of choices.csv: the iteration, the goal's space, the strategy whose episode it was
+/// (its name shared by all its rows: no copy of it an iteration; written to a checkpoint as a
+/// string), and the teacher the learner chose that gave no demonstration ("" when none: see
 /// docs/records.md, choices.csv).
-pub type ChoiceRow = (usize, Space, String, String);
+pub type ChoiceRow = (usize, Space, std::sync::Arc<str>, String);
 
 /// The rows a run accumulates besides its learner (its evaluations, executions and choices), and
 /// the evaluation's own generator: what a checkpoint keeps of the run itself.

@@ -68,7 +68,7 @@ pub fn csv_files(runs: &[RunOutput]) -> Vec<(&'static str, String)> {
             for piece in [prefix.as_str(), number.format(*it), ",", s.name(), ","] {
                 choices.push_str(piece);
             }
-            for piece in [st.as_str(), ",", unanswered.as_str(), "\n"] {
+            for piece in [st, ",", unanswered.as_str(), "\n"] {
                 choices.push_str(piece);
             }
         }

@@ -303,13 +303,16 @@ impl<'a> Run<'a> {
 
         let every = spec.evaluate_every.max(1);
         let n = spec.iterations;
+        let strategy_names: Vec<std::sync::Arc<str>> = (learner.strategies().iter())
+            .map(|s| s.name.as_str().into())
+            .collect();
         let mut done = first;
         for it in first + 1..=n {
             if let Some(report) = learner.step()? {
                 rows.choices.push((
                     report.iteration,
                     report.space,
-                    learner.strategies()[report.strategy].name.clone(),
+                    strategy_names[report.strategy].clone(),
                     report.teacher_failed.clone().unwrap_or_default(),
                 ));
                 if let Some(r) = recorder.as_deref_mut() {

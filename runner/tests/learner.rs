@@ -247,10 +247,10 @@ fn teachers_are_offered_in_every_space_and_refuse_outside_their_domain() {
                 "{it}: {unanswered} refused {space}"
             );
             assert_eq!(
-                strategy, "autonomous_action",
+                &**strategy, "autonomous_action",
                 "{it}: the episode explored alone"
             );
-        } else if let Some(d) = domains.get(strategy) {
+        } else if let Some(d) = domains.get(&**strategy) {
             answered += 1;
             assert!(d.contains(space), "{it}: {strategy} answered for {space}");
         }
@@ -272,7 +272,7 @@ fn teachers_are_offered_in_every_space_and_refuse_outside_their_domain() {
     let out = Run::new(ctx, &own).execute().unwrap().output;
     assert!(out.teacher_refusals.is_empty());
     assert!(out.choices.iter().all(|c| c.3.is_empty()));
-    assert!(out.choices.iter().any(|c| domains.contains_key(&c.2)));
+    assert!(out.choices.iter().any(|c| domains.contains_key(&*c.2)));
 }
 
 /// A refusal is the refusing teacher's lesson: its strategy gets one interest value (of zero)

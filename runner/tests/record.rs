@@ -193,7 +193,7 @@ fn a_recorded_run_reads_back_with_its_schemas_and_counts() {
     assert_eq!(summary.messages["/episodes"], 300);
     for (i, (_, e)) in episodes.iter().enumerate() {
         assert_eq!(e["iteration"], i);
-        assert_eq!(e["strategy"], out.choices[i].2.as_str());
+        assert_eq!(e["strategy"], &*out.choices[i].2);
         assert_eq!(e["space"], out.choices[i].1.name());
         assert_eq!(
             e["steps"].as_array().unwrap().len(),
