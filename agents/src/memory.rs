@@ -23,6 +23,7 @@ use common::teacher::Procedure;
 use common::{Action, Outcome, Outcomes, Space};
 use foldhash::HashMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use std::cell::Cell;
 use std::collections::hash_map::Entry;
 use std::collections::BTreeMap;
 
@@ -199,6 +200,26 @@ fn pair_key(s: Space, spaces: &[Space; 2]) -> PairKey {
     (s.index(), spaces[0].index(), spaces[1].index())
 }
 
+/// How often the outcomes asked about in a space were stored ones exactly, so that
+/// [`Memory::nearest_distance`] looks them up in `shortest` only where that finds some. It spares
+/// a search for a third of the outcomes SGIM-PB asks about after an episode (objects left where
+/// they were); goal babbling's tip never comes back exactly, and its look-ups, a cache miss in a
+/// table as large as the memory, were 2 % of its iteration. The answer is the same either way.
+#[derive(Debug, Clone, Copy, Default)]
+struct Shortcut {
+    asked: u64,
+    tried: u64,
+    found: u64,
+}
+
+impl Shortcut {
+    /// Tried for a space's first 64 outcomes, then while one in 16 was found, and for every
+    /// 64th outcome otherwise (so that it comes back when outcomes start to repeat).
+    fn worth_trying(&self) -> bool {
+        self.tried < 64 || self.found * 16 >= self.tried || self.asked.is_multiple_of(64)
+    }
+}
+
 #[derive(Debug)]
 pub struct Memory {
     bounds: [Bounds; N_SPACES],
@@ -209,6 +230,8 @@ pub struct Memory {
     /// The shortest length at which each indexed action outcome was reached (foldhash: only
     /// looked up, never walked, so its order cannot reach a result).
     shortest: HashMap<OutcomeKey, u32>,
+    /// Per space, how [`Memory::nearest_distance`]'s look-up in `shortest` has done.
+    shortcuts: [Cell<Shortcut>; N_SPACES],
     procedures: Vec<ProcedureRecord>,
     procedure_index: Vec<PerfIndex>,
     procedure_pairs: PairIndexes,
@@ -234,6 +257,7 @@ impl Memory {
             records: Vec::new(),
             action_index: indexes(),
             shortest: HashMap::default(),
+            shortcuts: Default::default(),
             procedures: Vec::new(),
             procedure_index: indexes(),
             procedure_pairs: PairIndexes::new(),
@@ -495,7 +519,17 @@ impl Memory {
     /// outcome: its distance is 0, found without a search of the tree.
     pub fn nearest_distance(&self, s: Space, goal: &[f64]) -> Option<f64> {
         let n = self.normalise(s, goal);
-        if self.shortest.contains_key(&outcome_key(s, &n)) {
+        let shortcut = &self.shortcuts[s.index()];
+        let mut tally = shortcut.get();
+        tally.asked += 1;
+        let known = tally.worth_trying() && {
+            let known = self.shortest.contains_key(&outcome_key(s, &n));
+            tally.tried += 1;
+            tally.found += u64::from(known);
+            known
+        };
+        shortcut.set(tally);
+        if known {
             return Some(0.0);
         }
         self.action_index[s.index()].nearest_distance(&n)
@@ -561,20 +595,16 @@ impl Memory {
     ) -> Vec<Candidate> {
         let index = &self.action_index[s.index()];
         let weight = index.weight(self.gamma, len);
-        index
-            .nearest_of_length(&self.normalise(s, goal), len, k)
-            .into_iter()
-            .map(|n| {
-                let d = n.dist2.sqrt();
-                Candidate {
-                    id: n.item,
-                    distance: d,
-                    len,
-                    perf: d * weight,
-                    outcome: n.point,
-                }
-            })
-            .collect()
+        index.nearest_of_length_as(&self.normalise(s, goal), len, k, |n| {
+            let d = n.dist2.sqrt();
+            Candidate {
+                id: n.item,
+                distance: d,
+                len,
+                perf: d * weight,
+                outcome: n.point,
+            }
+        })
     }
 
     /// The `k` nearest procedures (own, or transferred ones) to `goal` in space `s` whose pair of
@@ -665,6 +695,44 @@ mod tests {
             assert!((got - brute(&q)).abs() < 1e-12, "{q:?}: {got}");
         }
         assert_eq!(m.nearest_distance(Space::Omega1, &[0.5, 0.5]), None);
+    }
+
+    /// Outcomes asked about that were never stored turn the look-up in `shortest` off for their
+    /// space (every 64th still tries it): the stored ones asked about then are found by the
+    /// search, at the same distance, 0, and any other at the brute force's.
+    #[test]
+    fn the_nearest_distance_is_the_same_with_the_look_up_skipped() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let mut m = memory();
+        let action = Action::new(2, vec![0.0; 2]).unwrap();
+        let mut stored: Vec<[f64; 2]> = Vec::new();
+        for _ in 0..500 {
+            let p = [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)];
+            let mut o = Outcomes::default();
+            o.set(Space::Omega0, Some(Outcome::new(&p)));
+            m.add_episode(&action, [&o]);
+            stored.push(p);
+        }
+        let brute = |q: &[f64; 2]| {
+            (stored.iter())
+                .map(|p| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt())
+                .fold(f64::INFINITY, f64::min)
+        };
+        for _ in 0..200 {
+            let q = [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)];
+            let got = m.nearest_distance(Space::Omega0, &q).unwrap();
+            assert!((got - brute(&q)).abs() < 1e-12, "{q:?}: {got}");
+        }
+        for p in &stored[..100] {
+            let got = m.nearest_distance(Space::Omega0, p).unwrap();
+            assert_eq!(got.to_bits(), 0.0f64.to_bits(), "{p:?}: {got}");
+        }
+        let tally = m.shortcuts[Space::Omega0.index()].get();
+        assert!(
+            tally.asked == 300 && tally.tried < 100,
+            "the look-up was skipped: {tally:?}"
+        );
     }
 
     /// A procedure's regression neighbours share its pair of spaces, come from the source asked
