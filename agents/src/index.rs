@@ -931,22 +931,43 @@ impl OutcomeIndex {
     /// The `k` nearest points of records of length `len` to `query`, nearest first; ties in
     /// insertion order.
     pub fn nearest_of_length(&self, query: &[f64], len: u32, k: usize) -> Vec<Neighbour> {
+        self.nearest_of_length_as(query, len, k, |n| n)
+    }
+
+    /// [`Self::nearest_of_length`], each neighbour given to `f` (one collection, of its answers).
+    pub fn nearest_of_length_as<T>(
+        &self,
+        query: &[f64],
+        len: u32,
+        k: usize,
+        f: impl FnMut(Neighbour) -> T,
+    ) -> Vec<T> {
         if len == 0 {
             return Vec::new();
         }
-        self.neighbours(self.k_nearest(query, len, k))
+        self.neighbours(self.k_nearest(query, len, k), f)
     }
 
     /// [`Self::nearest`] that also remembers its first answer as the nearest point to `query`
     /// (what [`Self::nearest_one_at`] and [`Self::remembered_nearest_at`] then give without a
     /// search): the caller that will ask both questions of one point pays one search.
     pub fn nearest_remembering(&self, query: &[f64], k: usize) -> Vec<Neighbour> {
+        self.nearest_remembering_as(query, k, |n| n)
+    }
+
+    /// [`Self::nearest_remembering`], each neighbour given to `f`.
+    pub fn nearest_remembering_as<T>(
+        &self,
+        query: &[f64],
+        k: usize,
+        f: impl FnMut(Neighbour) -> T,
+    ) -> Vec<T> {
         let best = self.k_nearest(query, 0, k);
         if k > 0 {
             let nearest = best.found.first().copied();
             self.last_one.set(Some((self.padded(query), nearest)));
         }
-        self.neighbours(best)
+        self.neighbours(best, f)
     }
 
     /// M's search: the least (perf, length, squared distance, insertion index) of every point,
@@ -983,15 +1004,16 @@ impl OutcomeIndex {
         }
     }
 
-    fn neighbours(&self, best: Nearest) -> Vec<Neighbour> {
-        (best.found.into_iter())
-            .map(|(d, idx)| self.neighbour(d, idx))
+    /// The points `best` kept, each as `f` makes it of its [`Neighbour`].
+    fn neighbours<T>(&self, best: Nearest, mut f: impl FnMut(Neighbour) -> T) -> Vec<T> {
+        (best.found.iter())
+            .map(|&(d, idx)| f(self.neighbour(d, idx)))
             .collect()
     }
 
     /// The `k` nearest points to `query`, nearest first; ties in insertion order.
     pub fn nearest(&self, query: &[f64], k: usize) -> Vec<Neighbour> {
-        self.neighbours(self.k_nearest(query, 0, k))
+        self.neighbours(self.k_nearest(query, 0, k), |n| n)
     }
 
     /// The `k` nearest points of records of length `len` (of every point if 0), collected;

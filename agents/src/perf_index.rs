@@ -94,9 +94,20 @@ impl PerfIndex {
     /// ([`OutcomeIndex::nearest_remembering`]): asked first, this search answers
     /// [`Self::nearest_distance`] and [`Self::best`] for the same goal too.
     pub fn nearest_of_length(&self, query: &[f64], len: usize, k: usize) -> Vec<Neighbour> {
+        self.nearest_of_length_as(query, len, k, |n| n)
+    }
+
+    /// [`Self::nearest_of_length`], each neighbour given to `f` (one collection, of its answers).
+    pub fn nearest_of_length_as<T>(
+        &self,
+        query: &[f64],
+        len: usize,
+        k: usize,
+        f: impl FnMut(Neighbour) -> T,
+    ) -> Vec<T> {
         match u32::try_from(len) {
-            Ok(len) if self.one_length == Some(len) => self.all.nearest_remembering(query, k),
-            Ok(len) => self.all.nearest_of_length(query, len, k),
+            Ok(len) if self.one_length == Some(len) => self.all.nearest_remembering_as(query, k, f),
+            Ok(len) => self.all.nearest_of_length_as(query, len, k, f),
             Err(_) => Vec::new(),
         }
     }
