@@ -22,6 +22,7 @@ use common::outcome::{Bounds, MAX_DIMS, N_SPACES};
 use common::teacher::Procedure;
 use common::{Action, Outcome, Outcomes, Space};
 use foldhash::HashMap;
+use serde::ser::SerializeSeq;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::cell::Cell;
 use std::collections::hash_map::Entry;
@@ -106,13 +107,97 @@ impl<'de> Deserialize<'de> for ProcedureRecord {
     }
 }
 
+/// Every episode's action, their parameters end to end in chunks of [`ActionStore::CHUNK`]
+/// values: storing an episode allocates nothing of its own (a vector per action did, with its
+/// header and the allocator's rounding), and a record's parameters are one indirection nearer.
+/// Chunks, not one vector, so that the store never moves what it holds: one vector's doubling
+/// copied it all and held both copies at once (7 to 12 MB more resident memory at the peak of a
+/// 25,000-iteration SGIM-PB run).
+#[derive(Debug, Default)]
+struct ActionStore {
+    chunks: Vec<Vec<f64>>,
+    /// Each episode's chunk, first parameter in it, number of parameters and primitive size.
+    episodes: Vec<[u32; 4]>,
+}
+
+impl ActionStore {
+    /// Parameters in a chunk (512 KB); an action longer than that has a chunk of its own.
+    const CHUNK: usize = 1 << 16;
+
+    fn push(&mut self, action: &Action) {
+        let params = action.params();
+        let room = self
+            .chunks
+            .last()
+            .is_some_and(|c| c.len() + params.len() <= c.capacity());
+        if !room {
+            let mut chunk = Vec::new();
+            chunk.reserve_exact(params.len().max(Self::CHUNK));
+            self.chunks.push(chunk);
+        }
+        let chunk = self.chunks.len() - 1;
+        let last = &mut self.chunks[chunk];
+        let as_u32 = |n: usize| u32::try_from(n).expect("a chunk holds fewer than 2^32 values");
+        self.episodes.push([
+            as_u32(chunk),
+            as_u32(last.len()),
+            as_u32(params.len()),
+            as_u32(action.dim()),
+        ]);
+        last.extend_from_slice(params);
+    }
+
+    fn len(&self) -> usize {
+        self.episodes.len()
+    }
+
+    /// Episode `i`'s primitive size and parameters.
+    fn get(&self, i: usize) -> (usize, &[f64]) {
+        let [chunk, start, n, dim] = self.episodes[i].map(|v| v as usize);
+        (dim, &self.chunks[chunk][start..start + n])
+    }
+
+    /// The parameters of episode `i`'s first `n` primitives (all of them if it has fewer).
+    fn prefix_params(&self, i: usize, n: usize) -> &[f64] {
+        let (dim, params) = self.get(i);
+        &params[..(n * dim).min(params.len())]
+    }
+
+    /// Episode `i`'s first `n` primitives as an action.
+    fn prefix(&self, i: usize, n: usize) -> Action {
+        let dim = self.get(i).0;
+        Action::new(dim, self.prefix_params(i, n).to_vec())
+            .expect("an action was checked when it was stored")
+    }
+}
+
+/// The store as a checkpoint writes it: a sequence of actions, each as [`Action`] serialises
+/// (its primitive size, then its parameters), the form checkpoints have always had.
+struct ActionsRef<'a>(&'a ActionStore);
+
+impl Serialize for ActionsRef<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        #[derive(Serialize)]
+        struct ActionRef<'b> {
+            dim: usize,
+            params: &'b [f64],
+        }
+        let mut seq = s.serialize_seq(Some(self.0.len()))?;
+        for i in 0..self.0.len() {
+            let (dim, params) = self.0.get(i);
+            seq.serialize_element(&ActionRef { dim, params })?;
+        }
+        seq.end()
+    }
+}
+
 /// What a checkpoint keeps of a memory: everything but the bounds and gamma (the run's
 /// parameters) and the transferred dataset (given again at resume). The indexes are stored as
 /// their points and rebuilt by inserting them again with the records' lengths
 /// ([`PerfIndex::rebuild`]).
 #[derive(Serialize)]
 pub struct MemoryRef<'a> {
-    actions: &'a [Action],
+    actions: ActionsRef<'a>,
     records: &'a [Record],
     action_index: Vec<&'a OutcomeIndex>,
     procedures: &'a [ProcedureRecord],
@@ -224,7 +309,7 @@ impl Shortcut {
 pub struct Memory {
     bounds: [Bounds; N_SPACES],
     gamma: f64,
-    actions: Vec<Action>,
+    actions: ActionStore,
     records: Vec<Record>,
     action_index: Vec<PerfIndex>,
     /// The shortest length at which each indexed action outcome was reached (foldhash: only
@@ -253,7 +338,7 @@ impl Memory {
         Memory {
             bounds,
             gamma,
-            actions: Vec::new(),
+            actions: ActionStore::default(),
             records: Vec::new(),
             action_index: indexes(),
             shortest: HashMap::default(),
@@ -270,7 +355,7 @@ impl Memory {
     /// What a checkpoint keeps of this memory.
     pub fn state(&self) -> MemoryRef<'_> {
         MemoryRef {
-            actions: &self.actions,
+            actions: ActionsRef(&self.actions),
             records: &self.records,
             action_index: self.action_index.iter().map(PerfIndex::all).collect(),
             procedures: &self.procedures,
@@ -282,7 +367,7 @@ impl Memory {
     /// checking that they fit together and this robot (`primitive_dim` parameters per
     /// primitive): an error says what does not.
     pub fn restore(&mut self, state: MemoryState, primitive_dim: usize) -> Result<(), StateError> {
-        let mut actions = Vec::with_capacity(state.actions.len());
+        let mut actions = ActionStore::default();
         for (i, a) in state.actions.into_iter().enumerate() {
             if a.dim != primitive_dim {
                 return Err(StateError::PrimitiveSize {
@@ -291,15 +376,14 @@ impl Memory {
                     expected: primitive_dim,
                 });
             }
-            actions.push(
-                Action::new(a.dim, a.params)
-                    .map_err(|source| StateError::Action { episode: i, source })?,
-            );
+            let action = Action::new(a.dim, a.params)
+                .map_err(|source| StateError::Action { episode: i, source })?;
+            actions.push(&action);
         }
         for (i, r) in state.records.iter().enumerate() {
-            let ok = actions
-                .get(r.episode as usize)
-                .is_some_and(|a| r.len >= 1 && r.len as usize <= a.len());
+            let ok =
+                ((r.episode as usize) < actions.len()).then(|| actions.get(r.episode as usize));
+            let ok = ok.is_some_and(|(dim, p)| r.len >= 1 && r.len as usize <= p.len() / dim);
             if !ok {
                 return Err(StateError::MissingStep {
                     record: i,
@@ -390,7 +474,7 @@ impl Memory {
         steps: impl IntoIterator<Item = &'o Outcomes>,
     ) {
         let episode = self.actions.len() as u32;
-        self.actions.push(action.clone());
+        self.actions.push(action);
         for (i, o) in steps.into_iter().enumerate() {
             let id = self.records.len() as u32;
             let len = (i + 1) as u32;
@@ -498,12 +582,13 @@ impl Memory {
 
     /// The action of a record: its episode's first `len` primitives.
     pub fn action_of(&self, r: &Record) -> Action {
-        self.actions[r.episode as usize].prefix(r.len as usize)
+        self.actions.prefix(r.episode as usize, r.len as usize)
     }
 
     /// The parameters of [`Memory::action_of`], borrowed.
     pub fn action_params_of(&self, r: &Record) -> &[f64] {
-        self.actions[r.episode as usize].prefix_params(r.len as usize)
+        self.actions
+            .prefix_params(r.episode as usize, r.len as usize)
     }
 
     /// Number of distinct action outcomes indexed in space `s`.
@@ -695,6 +780,48 @@ mod tests {
             assert!((got - brute(&q)).abs() < 1e-12, "{q:?}: {got}");
         }
         assert_eq!(m.nearest_distance(Space::Omega1, &[0.5, 0.5]), None);
+    }
+
+    /// The action store gives each episode's prefixes, across its chunks too, and a checkpoint
+    /// gets from it the bytes of the vector of actions it replaced (what checkpoints written
+    /// before it hold).
+    #[test]
+    fn the_action_store_is_written_as_a_vector_of_actions() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut actions = vec![
+            Action::new(2, vec![0.1, -0.2]).unwrap(),
+            Action::new(2, vec![0.3, 0.4, 0.5, -1.0]).unwrap(),
+            Action::new(3, vec![1.0, 0.0, 0.5]).unwrap(),
+        ];
+        // Enough to fill three chunks, and one action longer than a chunk.
+        for i in 0..12_000 {
+            let len = if i == 7_000 {
+                ActionStore::CHUNK
+            } else {
+                rng.random_range(1..=4)
+            };
+            let params = (0..len * 7).map(|_| rng.random_range(-1.0..=1.0)).collect();
+            actions.push(Action::new(7, params).unwrap());
+        }
+        let mut store = ActionStore::default();
+        for a in &actions {
+            store.push(a);
+        }
+        assert!(store.chunks.len() >= 4, "{} chunks", store.chunks.len());
+        for (i, a) in actions.iter().enumerate() {
+            assert_eq!(store.get(i), (a.dim(), a.params()), "episode {i}");
+        }
+        let config = bincode::config::standard();
+        assert_eq!(
+            bincode::serde::encode_to_vec(ActionsRef(&store), config).unwrap(),
+            bincode::serde::encode_to_vec(&actions, config).unwrap()
+        );
+        assert_eq!(store.prefix(1, 1), Action::new(2, vec![0.3, 0.4]).unwrap());
+        assert_eq!(store.prefix(1, 2), actions[1]);
+        assert_eq!(store.prefix_params(1, 9), actions[1].params());
+        assert_eq!(store.prefix(2, 1), actions[2]);
+        assert_eq!(store.prefix_params(0, 1), actions[0].params());
     }
 
     /// Outcomes asked about that were never stored turn the look-up in `shortest` off for their
