@@ -353,6 +353,7 @@ impl<const K: usize> LeafBox<K> {
 /// from a length bit on (a lower bound for any record under a node whose lowest bit it is).
 #[derive(Debug)]
 pub(crate) struct Weights {
+    gamma: f64,
     /// `of[n]` = gamma^n, computed as `gamma.powf(n as f64)`, for every n up to the longest
     /// length stored.
     of: Vec<f64>,
@@ -371,12 +372,17 @@ impl Weights {
         for b in (0..31).rev() {
             from_bit[b] = from_bit[b].min(from_bit[b + 1]);
         }
-        Weights { of, from_bit }
+        Weights {
+            gamma,
+            of,
+            from_bit,
+        }
     }
 
-    /// gamma^n, if n is not beyond the longest length these weights were made for.
-    pub(crate) fn of(&self, n: usize) -> Option<f64> {
-        self.of.get(n).copied()
+    /// gamma^n as `gamma.powf(n as f64)` computes it: kept up to the longest length these
+    /// weights were made for, computed beyond.
+    pub(crate) fn weight(&self, n: usize) -> f64 {
+        (self.of.get(n).copied()).unwrap_or_else(|| self.gamma.powf(n as f64))
     }
 }
 

@@ -151,6 +151,12 @@ impl ActionStore {
         self.episodes.len()
     }
 
+    /// How many primitives episode `i` has, if there is such an episode.
+    fn primitives(&self, i: usize) -> Option<usize> {
+        let [_, _, n, dim] = *self.episodes.get(i)?;
+        Some((n / dim.max(1)) as usize)
+    }
+
     /// Episode `i`'s primitive size and parameters.
     fn get(&self, i: usize) -> (usize, &[f64]) {
         let [chunk, start, n, dim] = self.episodes[i].map(|v| v as usize);
@@ -381,9 +387,8 @@ impl Memory {
             actions.push(&action);
         }
         for (i, r) in state.records.iter().enumerate() {
-            let ok =
-                ((r.episode as usize) < actions.len()).then(|| actions.get(r.episode as usize));
-            let ok = ok.is_some_and(|(dim, p)| r.len >= 1 && r.len as usize <= p.len() / dim);
+            let ok = (actions.primitives(r.episode as usize))
+                .is_some_and(|n| r.len >= 1 && r.len as usize <= n);
             if !ok {
                 return Err(StateError::MissingStep {
                     record: i,
@@ -891,5 +896,32 @@ mod tests {
         let mut restored = memory();
         restored.restore(state, 14).unwrap();
         assert_eq!(near(&restored, false), near(&m, false));
+    }
+
+    /// A checkpoint whose record is a step its episode does not have, or of an episode it does
+    /// not have, is refused by name; the records it does have restore.
+    #[test]
+    fn a_record_beyond_its_episode_is_refused() {
+        let mut m = memory();
+        let action = Action::new(2, vec![0.1, 0.2, 0.3, 0.4]).unwrap();
+        let mut o = Outcomes::default();
+        o.set(Space::Omega0, Some(Outcome::new(&[0.5, 0.5])));
+        m.add_episode(&action, [&o, &o]);
+        let config = bincode::config::standard();
+        let bytes = bincode::serde::encode_to_vec(m.state(), config).unwrap();
+        let state =
+            || -> MemoryState { bincode::serde::decode_from_slice(&bytes, config).unwrap().0 };
+        assert!(memory().restore(state(), 2).is_ok());
+        for (record, bad) in [
+            (1, Record { episode: 0, len: 3 }),
+            (0, Record { episode: 1, len: 1 }),
+        ] {
+            let mut s = state();
+            s.records[record] = bad;
+            match memory().restore(s, 2) {
+                Err(StateError::MissingStep { record: r, .. }) => assert_eq!(r, record),
+                other => panic!("{bad:?}: {other:?}"),
+            }
+        }
     }
 }

@@ -120,8 +120,7 @@ impl PerfIndex {
     /// gamma^len, as `gamma.powf(len as f64)` computes it (a record's weight in its perf): from
     /// the weights the searches keep, where they reach that length.
     pub fn weight(&self, gamma: f64, len: usize) -> f64 {
-        let kept = self.weights(gamma).of(len);
-        kept.unwrap_or_else(|| gamma.powf(len as f64))
+        self.weights(gamma).weight(len)
     }
 
     /// The weights for `gamma` up to the longest length stored, made again when either changed.
@@ -141,8 +140,7 @@ impl PerfIndex {
         let weights = self.weights(gamma);
         let seed = |(nearest, at): (Neighbour, usize)| {
             let len = self.all.len_at(at);
-            let weight = weights.of(len as usize);
-            let perf = nearest.dist2.sqrt() * weight.unwrap_or_else(|| gamma.powf(len as f64));
+            let perf = nearest.dist2.sqrt() * weights.weight(len as usize);
             PerfCandidate {
                 perf,
                 len,

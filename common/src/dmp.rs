@@ -81,7 +81,7 @@ pub fn to_lanes(values: impl IntoIterator<Item = f64>, dof: usize, pad: f64) -> 
 
 /// Four joints' speeds, and their constants for the primitive: where each started, its goal and
 /// forcing weight, and its range (a joint that leaves it stops at the limit and loses its speed).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct Joints {
     v: Lane,
     x0: Lane,
@@ -119,20 +119,14 @@ impl Dmps {
         limits: &[(f64, f64)],
     ) -> Self {
         let dof = x0.len();
-        let lanes = |v: &[f64]| to_lanes(v.iter().copied(), dof, 0.0);
-        let (x0l, gl, wl) = (lanes(x0), lanes(g), lanes(w));
-        let lower = to_lanes(limits.iter().map(|l| l.0), dof, 0.0);
-        let upper = to_lanes(limits.iter().map(|l| l.1), dof, 0.0);
-        let joints = (0..x0l.len())
-            .map(|i| Joints {
-                v: [0.0; LANES],
-                x0: x0l[i],
-                g: gl[i],
-                w: wl[i],
-                lower: lower[i],
-                upper: upper[i],
-            })
-            .collect();
+        let x = to_lanes(x0.iter().copied(), dof, 0.0);
+        let mut joints = vec![Joints::default(); x.len()];
+        let each = x0.iter().zip(g).zip(w).zip(limits);
+        for (j, (((&x0, &g), &w), &(lower, upper))) in each.enumerate() {
+            let (lane, l) = (&mut joints[j / LANES], j % LANES);
+            (lane.x0[l], lane.g[l], lane.w[l]) = (x0, g, w);
+            (lane.lower[l], lane.upper[l]) = (lower, upper);
+        }
         Dmps {
             k: params.k,
             damping: params.damping(),
@@ -140,8 +134,8 @@ impl Dmps {
             dt_tau: params.dt / params.tau,
             s: 1.0,
             dof,
-            prev_x: x0l.clone(),
-            x: x0l,
+            prev_x: x.clone(),
+            x,
             joints,
         }
     }

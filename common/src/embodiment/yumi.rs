@@ -454,9 +454,8 @@ impl YumiArm {
         let mut dmps = Dmps::new(&self.spec.dmp, state, &goals, &weights, &self.range);
         let mut frames = self.spec.chain.frames_buf();
         // The joints' sines and cosines, now and the step before, in lanes as the DMPs.
-        let (sin, cos): (Vec<f64>, Vec<f64>) = state.iter().map(|a| a.sin_cos()).unzip();
-        let mut sin = to_lanes(sin, dof, 0.0);
-        let mut cos = to_lanes(cos, dof, 1.0);
+        let mut sin = to_lanes(state.iter().map(|a| a.sin()), dof, 0.0);
+        let mut cos = to_lanes(state.iter().map(|a| a.cos()), dof, 1.0);
         let (mut prev_sin, mut prev_cos) = (sin.clone(), cos.clone());
         let fk = |q: &[f64], sin: &[Lane], cos: &[Lane], frames: &mut [Frame]| {
             let (s, c) = (sin.as_flattened(), cos.as_flattened());
