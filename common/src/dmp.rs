@@ -142,7 +142,7 @@ impl Dmps {
 
     /// Advances every joint's DMP by one step dt (semi-implicit Euler; exact phase decay); a
     /// joint past a limit is put back on it, at rest.
-    #[inline]
+    #[inline(always)]
     pub fn step(&mut self) {
         std::mem::swap(&mut self.x, &mut self.prev_x);
         let (k, damping, dt_tau, s) = (self.k, self.damping, self.dt_tau, self.s);

@@ -263,6 +263,7 @@ impl YumiArm {
     /// and the tip are from what it could find (0 when something may be near): while no point
     /// has moved that far, it would find nothing. A shape wholly above the table top and in
     /// front of the body is that far from all three obstacles; another, its AABB's gap to each.
+    #[inline(always)]
     fn contacts<const CLEARANCE: bool>(&self, frames: &[Frame]) -> (Option<Contact>, f64) {
         let id = Pose::IDENTITY;
         // Shapes wholly above the table top and in front of the body meet nothing: most of them,
@@ -427,6 +428,11 @@ impl Embodiment for YumiArm {
         _rng: &mut dyn RngCore,
         trace: Option<&mut Trajectory>,
     ) -> PrimitiveEnd {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked above), the one requirement of the function.
+            return unsafe { self.primitive_avx2(state, primitive, trace, true) };
+        }
         self.primitive(state, primitive, trace, true)
     }
 
@@ -436,8 +442,25 @@ impl Embodiment for YumiArm {
 }
 
 impl YumiArm {
+    /// [`YumiArm::primitive`] compiled for AVX2, where a lane of four joints is one register
+    /// (the portable build takes two): about a fifth faster (`cargo bench -p common --bench
+    /// primitive`). AVX2 brings no fused multiply-add, and Rust fuses no operations of its own,
+    /// so every operation is the portable build's, rounded the same (the test below).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn primitive_avx2(
+        &self,
+        state: &mut [f64],
+        primitive: &[f64],
+        trace: Option<&mut Trajectory>,
+        skip_clear: bool,
+    ) -> PrimitiveEnd {
+        self.primitive(state, primitive, trace, skip_clear)
+    }
+
     /// [`Embodiment::run_primitive`]; with `skip_clear`, the poses that cannot be near any
     /// contact are not computed (the same ends, states and traces: the test below).
+    #[inline(always)]
     fn primitive(
         &self,
         state: &mut [f64],
@@ -536,6 +559,46 @@ mod tests {
     use crate::Setup;
     use rand::Rng;
     use std::path::Path;
+
+    /// The AVX2 build of a primitive computes what the portable one does, bit for bit: for
+    /// random primitives chained from random states of both arms, the same ends, final states
+    /// and trajectories.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn the_avx2_build_is_the_portable_one() {
+        assert!(
+            std::arch::is_x86_feature_detected!("avx2"),
+            "this test needs a CPU with AVX2"
+        );
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/setups");
+        for name in ["simulation", "left-arm"] {
+            let setup = Setup::load(&configs.join(format!("{name}.toml"))).unwrap();
+            let arm = setup.world().embodiment().as_yumi().unwrap();
+            let mut rng = crate::seeded_rng(7);
+            let mut state = arm.spec.start.clone();
+            for i in 0..1500 {
+                if i % 4 == 0 {
+                    state.clone_from(&arm.spec.start);
+                }
+                let prim: Vec<f64> = (0..2 * state.len())
+                    .map(|_| rng.random_range(-1.0..=1.0))
+                    .collect();
+                let (mut a, mut b) = (state.clone(), state.clone());
+                let (mut ta, mut tb) = (Vec::new(), Vec::new());
+                // SAFETY: the CPU has AVX2 (asserted above).
+                let ea = unsafe { arm.primitive_avx2(&mut a, &prim, Some(&mut ta), true) };
+                let eb = arm.primitive(&mut b, &prim, Some(&mut tb), true);
+                assert_eq!(ea, eb, "{name}, primitive {i}");
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&a), bits(&b), "{name}, primitive {i}");
+                assert_eq!(ta.len(), tb.len(), "{name}, primitive {i}");
+                for (p, q) in ta.iter().zip(&tb) {
+                    assert_eq!(bits(p), bits(q), "{name}, primitive {i}");
+                }
+                state = a;
+            }
+        }
+    }
 
     /// Skipping the poses far from any contact changes nothing: for random primitives, chained
     /// from random states of both arms, the same end, final state and trajectory, bit for bit,

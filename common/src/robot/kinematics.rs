@@ -81,7 +81,7 @@ impl Shape {
     }
 
     /// `pose` followed by `local`, whose rotation has this shape: [`Frame::then`], bit for bit.
-    #[inline]
+    #[inline(always)]
     fn then(&self, pose: &Frame, local: &Frame) -> Frame {
         let r = &pose.rot;
         let rot = match self {
@@ -237,6 +237,7 @@ impl Chain {
 
     /// [`Chain::link_poses`] with the angles' sines and cosines given, for callers that update
     /// them incrementally along a trajectory (see [`advance_sin_cos`]).
+    #[inline(always)]
     pub fn link_poses_trig(&self, q: &[f64], sin: &[f64], cos: &[f64], frames: &mut [Frame]) {
         debug_assert_eq!(q.len(), self.dof);
         debug_assert!(sin.len() >= self.dof && cos.len() >= self.dof);
@@ -291,7 +292,7 @@ impl Chain {
 /// exact to rounding for steps |x - prev| < 0.2 by the angle-sum formulas with Taylor series of
 /// the step (terms to its 9th power), a fresh `sin_cos` otherwise. Four times cheaper than
 /// `sin_cos` for the small steps of a DMP, and vector arithmetic across the lane.
-#[inline]
+#[inline(always)]
 pub fn advance_sin_cos(sin: &mut Lane, cos: &mut Lane, x: &Lane, prev: &Lane) {
     // Horner forms with constant coefficients: multiplications only.
     const S: [f64; 5] = [1.0, -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0];
