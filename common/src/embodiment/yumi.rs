@@ -556,60 +556,24 @@ impl YumiArm {
 
 #[cfg(test)]
 mod tests {
+    use super::{PrimitiveEnd, Trajectory, YumiArm};
     use crate::Setup;
     use rand::Rng;
     use std::path::Path;
 
-    /// The AVX2 build of a primitive computes what the portable one does, bit for bit: for
-    /// random primitives chained from random states of both arms, the same ends, final states
-    /// and trajectories.
-    #[test]
-    #[cfg(target_arch = "x86_64")]
-    fn the_avx2_build_is_the_portable_one() {
-        assert!(
-            std::arch::is_x86_feature_detected!("avx2"),
-            "this test needs a CPU with AVX2"
-        );
-        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/setups");
-        for name in ["simulation", "left-arm"] {
-            let setup = Setup::load(&configs.join(format!("{name}.toml"))).unwrap();
-            let arm = setup.world().embodiment().as_yumi().unwrap();
-            let mut rng = crate::seeded_rng(7);
-            let mut state = arm.spec.start.clone();
-            for i in 0..1500 {
-                if i % 4 == 0 {
-                    state.clone_from(&arm.spec.start);
-                }
-                let prim: Vec<f64> = (0..2 * state.len())
-                    .map(|_| rng.random_range(-1.0..=1.0))
-                    .collect();
-                let (mut a, mut b) = (state.clone(), state.clone());
-                let (mut ta, mut tb) = (Vec::new(), Vec::new());
-                // SAFETY: the CPU has AVX2 (asserted above).
-                let ea = unsafe { arm.primitive_avx2(&mut a, &prim, Some(&mut ta), true) };
-                let eb = arm.primitive(&mut b, &prim, Some(&mut tb), true);
-                assert_eq!(ea, eb, "{name}, primitive {i}");
-                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(bits(&a), bits(&b), "{name}, primitive {i}");
-                assert_eq!(ta.len(), tb.len(), "{name}, primitive {i}");
-                for (p, q) in ta.iter().zip(&tb) {
-                    assert_eq!(bits(p), bits(q), "{name}, primitive {i}");
-                }
-                state = a;
-            }
-        }
-    }
+    /// A primitive run one way: from `state` (left where it ends), recording its trajectory.
+    type Run<'a> = &'a dyn Fn(&YumiArm, &mut [f64], &[f64], &mut Trajectory) -> PrimitiveEnd;
 
-    /// Skipping the poses far from any contact changes nothing: for random primitives, chained
-    /// from random states of both arms, the same end, final state and trajectory, bit for bit,
-    /// as computing every pose.
-    #[test]
-    fn skipping_clear_poses_changes_no_primitive() {
+    /// Runs 1,500 random primitives of each arm both ways, each from the state the last one
+    /// ended in (the start pose every fourth), and checks that they end the same way, in the
+    /// same final state and along the same trajectory, bit for bit; every kind of end occurs.
+    fn same_on_random_primitives(seed: u64, one: Run, other: Run) {
         let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/setups");
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         for name in ["simulation", "left-arm"] {
             let setup = Setup::load(&configs.join(format!("{name}.toml"))).unwrap();
             let arm = setup.world().embodiment().as_yumi().unwrap();
-            let mut rng = crate::seeded_rng(5);
+            let mut rng = crate::seeded_rng(seed);
             let mut state = arm.spec.start.clone();
             let mut ends = [0usize; 3];
             for i in 0..1500 {
@@ -621,15 +585,18 @@ mod tests {
                     .collect();
                 let (mut a, mut b) = (state.clone(), state.clone());
                 let (mut ta, mut tb) = (Vec::new(), Vec::new());
-                let ea = arm.primitive(&mut a, &prim, Some(&mut ta), true);
-                let eb = arm.primitive(&mut b, &prim, Some(&mut tb), false);
+                let ea = one(arm, &mut a, &prim, &mut ta);
+                let eb = other(arm, &mut b, &prim, &mut tb);
                 assert_eq!(ea, eb, "{name}, primitive {i}");
-                assert_eq!(a, b, "{name}, primitive {i}");
-                assert_eq!(ta, tb, "{name}, primitive {i}");
+                assert_eq!(bits(&a), bits(&b), "{name}, primitive {i}");
+                assert_eq!(ta.len(), tb.len(), "{name}, primitive {i}");
+                for (p, q) in ta.iter().zip(&tb) {
+                    assert_eq!(bits(p), bits(q), "{name}, primitive {i}");
+                }
                 ends[match ea {
-                    super::PrimitiveEnd::Touch(_) => 0,
-                    super::PrimitiveEnd::Air => 1,
-                    super::PrimitiveEnd::Collision => 2,
+                    PrimitiveEnd::Touch(_) => 0,
+                    PrimitiveEnd::Air => 1,
+                    PrimitiveEnd::Collision => 2,
                 }] += 1;
                 state = a;
             }
@@ -638,5 +605,32 @@ mod tests {
                 "{name}: every kind of end, {ends:?}"
             );
         }
+    }
+
+    /// The AVX2 build of a primitive computes what the portable one does, bit for bit.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn the_avx2_build_is_the_portable_one() {
+        assert!(
+            std::arch::is_x86_feature_detected!("avx2"),
+            "this test needs a CPU with AVX2"
+        );
+        same_on_random_primitives(
+            7,
+            // SAFETY: the CPU has AVX2 (asserted above).
+            &|arm, s, p, t| unsafe { arm.primitive_avx2(s, p, Some(t), true) },
+            &|arm, s, p, t| arm.primitive(s, p, Some(t), true),
+        );
+    }
+
+    /// Skipping the poses far from any contact changes nothing: the same ends, final states and
+    /// trajectories as computing every pose.
+    #[test]
+    fn skipping_clear_poses_changes_no_primitive() {
+        same_on_random_primitives(
+            5,
+            &|arm, s, p, t| arm.primitive(s, p, Some(t), true),
+            &|arm, s, p, t| arm.primitive(s, p, Some(t), false),
+        );
     }
 }
