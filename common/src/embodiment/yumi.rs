@@ -444,8 +444,9 @@ impl Embodiment for YumiArm {
 impl YumiArm {
     /// [`YumiArm::primitive`] compiled for AVX2, where a lane of four joints is one register
     /// (the portable build takes two): about a fifth faster (`cargo bench -p common --bench
-    /// primitive`). AVX2 brings no fused multiply-add, and Rust fuses no operations of its own,
-    /// so every operation is the portable build's, rounded the same (the test below).
+    /// primitive`). Rust never fuses or reorders floating-point operations (and AVX2 brings no
+    /// fused multiply-add), the sines and cosines are the same library calls, so every result
+    /// is the portable build's, rounded the same (the test below).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn primitive_avx2(
@@ -588,6 +589,9 @@ mod tests {
                 let ea = one(arm, &mut a, &prim, &mut ta);
                 let eb = other(arm, &mut b, &prim, &mut tb);
                 assert_eq!(ea, eb, "{name}, primitive {i}");
+                if let (PrimitiveEnd::Touch(pa), PrimitiveEnd::Touch(pb)) = (&ea, &eb) {
+                    assert_eq!(bits(pa), bits(pb), "{name}, primitive {i}");
+                }
                 assert_eq!(bits(&a), bits(&b), "{name}, primitive {i}");
                 assert_eq!(ta.len(), tb.len(), "{name}, primitive {i}");
                 for (p, q) in ta.iter().zip(&tb) {
@@ -607,17 +611,26 @@ mod tests {
         }
     }
 
-    /// The AVX2 build of a primitive computes what the portable one does, bit for bit.
+    /// The AVX2 build of a primitive computes what the portable one does, bit for bit. Where
+    /// there are not two builds to compare it says so and checks nothing: on a CPU without
+    /// AVX2 the AVX2 build never runs, and with everything compiled for AVX2 the two are one.
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn the_avx2_build_is_the_portable_one() {
-        assert!(
-            std::arch::is_x86_feature_detected!("avx2"),
-            "this test needs a CPU with AVX2"
-        );
+        let why = if !std::arch::is_x86_feature_detected!("avx2") {
+            Some("this CPU has no AVX2: a primitive runs its portable build only")
+        } else if cfg!(target_feature = "avx2") {
+            Some("the portable build is compiled for AVX2 too (RUSTFLAGS)")
+        } else {
+            None
+        };
+        if let Some(why) = why {
+            eprintln!("SKIPPED: {why}");
+            return;
+        }
         same_on_random_primitives(
             7,
-            // SAFETY: the CPU has AVX2 (asserted above).
+            // SAFETY: the CPU has AVX2 (checked above).
             &|arm, s, p, t| unsafe { arm.primitive_avx2(s, p, Some(t), true) },
             &|arm, s, p, t| arm.primitive(s, p, Some(t), true),
         );
