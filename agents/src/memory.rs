@@ -163,17 +163,22 @@ impl ActionStore {
         (dim, &self.chunks[chunk][start..start + n])
     }
 
-    /// The parameters of episode `i`'s first `n` primitives (all of them if it has fewer).
-    fn prefix_params(&self, i: usize, n: usize) -> &[f64] {
+    /// Episode `i`'s primitive size and the parameters of its first `n` primitives (all of
+    /// them if it has fewer).
+    fn prefix_of(&self, i: usize, n: usize) -> (usize, &[f64]) {
         let (dim, params) = self.get(i);
-        &params[..(n * dim).min(params.len())]
+        (dim, &params[..(n * dim).min(params.len())])
+    }
+
+    /// The parameters of episode `i`'s first `n` primitives.
+    fn prefix_params(&self, i: usize, n: usize) -> &[f64] {
+        self.prefix_of(i, n).1
     }
 
     /// Episode `i`'s first `n` primitives as an action.
     fn prefix(&self, i: usize, n: usize) -> Action {
-        let dim = self.get(i).0;
-        Action::new(dim, self.prefix_params(i, n).to_vec())
-            .expect("an action was checked when it was stored")
+        let (dim, params) = self.prefix_of(i, n);
+        Action::new(dim, params.to_vec()).expect("an action was checked when it was stored")
     }
 }
 
