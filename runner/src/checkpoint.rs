@@ -11,14 +11,17 @@
 //! stored: [`RunIdentity`] fingerprints it, and a checkpoint of another run is refused.
 //!
 //! The file (`checkpoint.bin` in the run's folder): the 8 bytes `SGIMCKPT`, the format version
-//! (u32, little endian), the payload's length (u64 LE), its FNV-1a 64 checksum (u64 LE), then the
-//! payload, bincode 2 (standard configuration) of serde. A truncated or corrupt file is an error
+//! (u32, little endian), the payload's length (u64 LE), its checksum (u64 LE: the CRC-32 of the
+//! payload since version 4, its FNV-1a 64 in version 3, which is still read), then the payload,
+//! bincode 2 (standard configuration) of serde. A truncated or corrupt file is an error
 //! that says so, and what a file holds is checked before it is used (indexes within their lists,
 //! dimensions, finite values, well-formed region trees): a bad file never panics.
 //!
 //! Writing is atomic: the payload goes to `checkpoint.bin.tmp` in the same folder, which is
 //! fsynced, renamed over `checkpoint.bin`, and the folder fsynced, so that a kill at any moment
-//! leaves the previous checkpoint or the new one.
+//! leaves the previous checkpoint or the new one. The payload is encoded straight into the file,
+//! its checksum computed on the way, and the header written last: a checkpoint costs no copy of
+//! itself in memory (a 250,000-iteration SGIM-PB run's is 300 MB).
 
 use crate::context::{RunContext, RunRows, RunSpec};
 use agents::evaluation::MeanErrors;
@@ -26,14 +29,17 @@ use agents::learner::{LearnerState, LearnerStateRef};
 use agents::{Learner, ProcedureRecord, StateError};
 use common::{RngState, Space};
 use serde::{Deserialize, Serialize};
-use std::io::Write;
+use std::io::{Seek, Write};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
-/// Bumped whenever the payload's layout, or what the learner makes of it, changes (2: the run's
+/// Bumped whenever the file's layout, or what the learner makes of it, changes (2: the run's
 /// `evaluate_at`, and a memory that stores no duplicate record; 3: teacher refusals in the
-/// learner's counters and the unanswered teacher in choices, issue 15).
-pub const FORMAT_VERSION: u32 = 3;
+/// learner's counters and the unanswered teacher in choices, issue 15; 4: the payload's checksum
+/// a CRC-32, where FNV-1a, a byte at a time, took a fifth of a 250,000-iteration run).
+pub const FORMAT_VERSION: u32 = 4;
+/// The oldest version read: version 3's payload is version 4's, only its checksum differs.
+pub const OLDEST_READ: u32 = 3;
 /// The checkpoint's name in a run's folder.
 pub const FILE_NAME: &str = "checkpoint.bin";
 const MAGIC: [u8; 8] = *b"SGIMCKPT";
@@ -55,12 +61,11 @@ pub enum CheckpointError {
     },
     #[error("{path}: not an sgim checkpoint (it does not start with SGIMCKPT)")]
     NotACheckpoint { path: PathBuf },
-    #[error("{path}: checkpoint format version {found}; this sgim reads version {expected}")]
-    Version {
-        path: PathBuf,
-        found: u32,
-        expected: u32,
-    },
+    #[error(
+        "{path}: checkpoint format version {found}; this sgim reads versions {OLDEST_READ} to \
+         {FORMAT_VERSION}"
+    )]
+    Version { path: PathBuf, found: u32 },
     #[error("{path}: truncated checkpoint ({found} bytes, {expected} expected)")]
     Truncated {
         path: PathBuf,
@@ -81,8 +86,8 @@ pub enum CheckpointError {
     Encode(String),
 }
 
-/// FNV-1a, 64 bits: the payload's checksum and the fingerprints (stable across processes and
-/// versions, unlike std's hasher).
+/// FNV-1a, 64 bits: the fingerprints (stable across processes and versions, unlike std's
+/// hasher), and the payload's checksum in version 3.
 #[derive(Clone, Copy)]
 struct Fnv(u64);
 
@@ -366,6 +371,45 @@ pub fn path_in(dir: &Path) -> PathBuf {
     dir.join(FILE_NAME)
 }
 
+/// How much of the payload is encoded before it is summed and written.
+const WRITE_BUFFER: usize = 1 << 20;
+
+/// A writer that keeps the CRC-32 of what it passes on.
+struct Summing<W> {
+    inner: W,
+    crc: crc32fast::Hasher,
+}
+
+impl<W> Summing<W> {
+    fn new(inner: W) -> Self {
+        Summing {
+            inner,
+            crc: crc32fast::Hasher::new(),
+        }
+    }
+}
+
+impl<W: Write> Write for Summing<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.crc.update(&buf[..n]);
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+/// The payload's checksum as a file of `version` stores it.
+fn checksum(version: u32, payload: &[u8]) -> u64 {
+    if version == 3 {
+        Fnv::new().bytes(payload).0
+    } else {
+        u64::from(crc32fast::hash(payload))
+    }
+}
+
 fn bincode_config() -> impl bincode::config::Config {
     bincode::config::standard()
 }
@@ -389,14 +433,6 @@ pub(crate) fn write(
         choices: &rows.choices,
         eval_rng: RngState::of(&rows.eval_rng),
     };
-    let body = bincode::serde::encode_to_vec(&payload, bincode_config())
-        .map_err(|e| CheckpointError::Encode(e.to_string()))?;
-    let mut header = Vec::with_capacity(HEADER);
-    header.extend_from_slice(&MAGIC);
-    header.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-    header.extend_from_slice(&(body.len() as u64).to_le_bytes());
-    header.extend_from_slice(&Fnv::new().bytes(&body).0.to_le_bytes());
-
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(".tmp");
     let tmp = PathBuf::from(tmp);
@@ -405,8 +441,24 @@ pub(crate) fn write(
         source,
     };
     let mut f = std::fs::File::create(&tmp).map_err(err)?;
+    // The header's place, filled once the payload's length and checksum are known.
+    f.write_all(&[0; HEADER]).map_err(err)?;
+    // Buffered before the checksum, so that it sums large blocks, not bincode's small writes.
+    let mut out = std::io::BufWriter::with_capacity(WRITE_BUFFER, Summing::new(f));
+    let len = bincode::serde::encode_into_std_write(&payload, &mut out, bincode_config()).map_err(
+        |e| match e {
+            bincode::error::EncodeError::Io { inner, .. } => err(inner),
+            e => CheckpointError::Encode(e.to_string()),
+        },
+    )?;
+    let Summing { inner: mut f, crc } = out.into_inner().map_err(|e| err(e.into_error()))?;
+    let mut header = Vec::with_capacity(HEADER);
+    header.extend_from_slice(&MAGIC);
+    header.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    header.extend_from_slice(&(len as u64).to_le_bytes());
+    header.extend_from_slice(&u64::from(crc.finalize()).to_le_bytes());
+    f.seek(std::io::SeekFrom::Start(0)).map_err(err)?;
     f.write_all(&header).map_err(err)?;
-    f.write_all(&body).map_err(err)?;
     f.sync_all().map_err(err)?;
     drop(f);
     std::fs::rename(&tmp, path).map_err(err)?;
@@ -417,7 +469,7 @@ pub(crate) fn write(
     std::fs::File::open(dir)
         .and_then(|d| d.sync_all())
         .map_err(err)?;
-    Ok((HEADER + body.len()) as u64)
+    Ok((HEADER + len) as u64)
 }
 
 /// Reads and checks a checkpoint file.
@@ -452,11 +504,10 @@ pub fn decode(path: &Path, bytes: &[u8]) -> Result<Checkpoint, CheckpointError> 
         u64::from_le_bytes(b)
     };
     let version = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
-    if version != FORMAT_VERSION {
+    if !(OLDEST_READ..=FORMAT_VERSION).contains(&version) {
         return Err(CheckpointError::Version {
             path: path_buf(),
             found: version,
-            expected: FORMAT_VERSION,
         });
     }
     let (len, sum) = (word(12), word(20));
@@ -474,7 +525,7 @@ pub fn decode(path: &Path, bytes: &[u8]) -> Result<Checkpoint, CheckpointError> 
             body.len() as u64 - len
         )));
     }
-    if Fnv::new().bytes(body).0 != sum {
+    if checksum(version, body) != sum {
         return Err(corrupt("its checksum does not match its contents".into()));
     }
     let (p, used): (Payload, usize) = bincode::serde::decode_from_slice(body, bincode_config())
@@ -535,14 +586,27 @@ mod tests {
         h.extend_from_slice(&0u64.to_le_bytes());
         h.extend_from_slice(&[1, 2, 3]);
         assert!(e(&h).contains("truncated checkpoint (31 bytes, 128 expected)"));
+        // Each version with its own checksum, the other's refused.
+        let with_sum = |version: u32, sum: u64| {
+            let mut h = MAGIC.to_vec();
+            h.extend_from_slice(&version.to_le_bytes());
+            h.extend_from_slice(&3u64.to_le_bytes());
+            h.extend_from_slice(&sum.to_le_bytes());
+            h.extend_from_slice(&[1, 2, 3]);
+            e(&h)
+        };
+        let fnv = Fnv::new().bytes(&[1, 2, 3]).0;
+        let crc = u64::from(crc32fast::hash(&[1, 2, 3]));
+        assert!(with_sum(4, crc).contains("cannot decode it"));
+        assert!(with_sum(3, fnv).contains("cannot decode it"));
+        assert!(with_sum(4, fnv).contains("checksum"));
+        assert!(with_sum(3, crc).contains("checksum"));
+        assert!(with_sum(2, fnv).contains("format version 2; this sgim reads versions 3 to 4"));
         let mut h = MAGIC.to_vec();
         h.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
         h.extend_from_slice(&3u64.to_le_bytes());
-        h.extend_from_slice(&Fnv::new().bytes(&[1, 2, 3]).0.to_le_bytes());
-        h.extend_from_slice(&[1, 2, 3]);
-        assert!(e(&h).contains("cannot decode it"), "{}", e(&h));
-        let n = h.len();
-        h[n - 1] = 4;
+        h.extend_from_slice(&crc.to_le_bytes());
+        h.extend_from_slice(&[1, 2, 4]);
         assert!(e(&h).contains("checksum"));
     }
 }

@@ -200,6 +200,32 @@ fn resume_err(s: &RunSpec, tr: Option<&[ProcedureRecord]>, file: &Path) -> Strin
     }
 }
 
+/// A checkpoint of format version 3 (the same payload, summed by FNV-1a 64) resumes: a run
+/// checkpointed before version 4 goes on.
+#[test]
+fn a_version_3_checkpoint_resumes() {
+    let dir = Scratch::new("version-3");
+    let file = a_checkpoint(&dir.0);
+    let mut bytes = std::fs::read(&file).unwrap();
+    assert_eq!(bytes[8..12], 4u32.to_le_bytes(), "written as version 4");
+    let fnv = bytes[28..].iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    });
+    bytes[8..12].copy_from_slice(&3u32.to_le_bytes());
+    bytes[20..28].copy_from_slice(&fnv.to_le_bytes());
+    std::fs::write(&file, &bytes).unwrap();
+    let c = checkpoint::read(&file).unwrap();
+    assert_eq!(c.done, 200);
+    let s = spec("SGIM-PB", 400, 1);
+    let whole = Run::new(context(), &s).execute().unwrap().output;
+    let resumed = Run::new(context(), &s)
+        .resume(Some(c))
+        .execute()
+        .unwrap()
+        .output;
+    same(&whole, &resumed, "resumed from version 3");
+}
+
 #[test]
 fn a_checkpoint_of_another_run_is_refused() {
     let dir = Scratch::new("other");
