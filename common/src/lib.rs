@@ -17,6 +17,7 @@
 //! - [`setup`]: setup files (configs/setups/*.toml), validated at load, that build a world.
 //! - [`wire`]: the fleet's messages, their bincode frames and key expressions.
 //! - [`config`]: loading TOML files with errors that name the file and the field.
+//! - [`fingerprint`]: FNV-1a, the hash that is the same in every process, build and machine.
 //! - [`rng`]: the one random generator of reproducible runs, and its state as a checkpoint keeps it.
 //! - [`panic_guard`]: a parser of untrusted files (the mcap crate's) whose panics become errors.
 //!
@@ -31,6 +32,7 @@ pub mod dmp;
 pub mod driver;
 pub mod embodiment;
 pub mod error;
+pub mod fingerprint;
 pub mod outcome;
 pub mod panic_guard;
 pub mod rng;

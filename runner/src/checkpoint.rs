@@ -27,6 +27,7 @@ use crate::context::{RunContext, RunRows, RunSpec};
 use agents::evaluation::MeanErrors;
 use agents::learner::{LearnerState, LearnerStateRef};
 use agents::{Learner, ProcedureRecord, StateError};
+use common::fingerprint::{fnv1a, Fnv};
 use common::{RngState, Space};
 use serde::{Deserialize, Serialize};
 use std::io::{Seek, Write};
@@ -86,34 +87,6 @@ pub enum CheckpointError {
     Encode(String),
 }
 
-/// FNV-1a, 64 bits: the fingerprints (stable across processes and versions, unlike std's
-/// hasher), and the payload's checksum in version 3.
-#[derive(Clone, Copy)]
-struct Fnv(u64);
-
-impl Fnv {
-    fn new() -> Fnv {
-        Fnv(0xcbf2_9ce4_8422_2325)
-    }
-
-    fn bytes(mut self, b: &[u8]) -> Fnv {
-        for &x in b {
-            self.0 ^= x as u64;
-            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
-        }
-        self
-    }
-
-    fn u64(self, v: u64) -> Fnv {
-        self.bytes(&v.to_le_bytes())
-    }
-
-    fn f64s(self, v: &[f64]) -> Fnv {
-        v.iter()
-            .fold(self.u64(v.len() as u64), |h, x| h.u64(x.to_bits()))
-    }
-}
-
 /// What makes a run the run it is, besides its seed: a checkpoint is only resumed by the run
 /// it was written by.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -138,9 +111,7 @@ pub struct RunIdentity {
 }
 
 fn json_hash<T: Serialize>(v: &T) -> u64 {
-    Fnv::new()
-        .bytes(&serde_json::to_vec(v).unwrap_or_default())
-        .0
+    fnv1a(&serde_json::to_vec(v).unwrap_or_default())
 }
 
 impl RunIdentity {
@@ -162,7 +133,7 @@ impl RunIdentity {
                 }
                 h
             });
-            h.0
+            h.finish()
         });
         RunIdentity {
             setup: ctx.setup.name.clone(),
@@ -404,7 +375,7 @@ impl<W: Write> Write for Summing<W> {
 /// The payload's checksum as a file of `version` stores it.
 fn checksum(version: u32, payload: &[u8]) -> u64 {
     if version == 3 {
-        Fnv::new().bytes(payload).0
+        fnv1a(payload)
     } else {
         u64::from(crc32fast::hash(payload))
     }
@@ -595,7 +566,7 @@ mod tests {
             h.extend_from_slice(&[1, 2, 3]);
             e(&h)
         };
-        let fnv = Fnv::new().bytes(&[1, 2, 3]).0;
+        let fnv = fnv1a(&[1, 2, 3]);
         let crc = u64::from(crc32fast::hash(&[1, 2, 3]));
         assert!(with_sum(4, crc).contains("cannot decode it"));
         assert!(with_sum(3, fnv).contains("cannot decode it"));

@@ -18,6 +18,7 @@ use crate::record::RecordConfig;
 use crate::run::Run;
 use agents::evaluation::MeanErrors;
 use agents::{AlgorithmConfig, ProcedureRecord, Testbench, TestbenchError};
+use common::fingerprint::fnv1a;
 use common::{config, ConfigError, Setup, Space};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -154,16 +155,6 @@ impl Shard {
     pub fn holds(&self, k: usize) -> bool {
         k % self.count == self.index
     }
-}
-
-/// FNV-1a, 64 bits: a hash that stays the same across builds and machines (std's does not
-/// promise to).
-fn fnv1a(bytes: &[u8]) -> u64 {
-    const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
-    const PRIME: u64 = 0x0100_0000_01b3;
-    bytes
-        .iter()
-        .fold(OFFSET, |h, b| (h ^ u64::from(*b)).wrapping_mul(PRIME))
 }
 
 /// Reports the progress of an experiment's runs (progress bars, logs...).

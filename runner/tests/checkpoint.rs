@@ -208,9 +208,7 @@ fn a_version_3_checkpoint_resumes() {
     let file = a_checkpoint(&dir.0);
     let mut bytes = std::fs::read(&file).unwrap();
     assert_eq!(bytes[8..12], 4u32.to_le_bytes(), "written as version 4");
-    let fnv = bytes[28..].iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
-    });
+    let fnv = common::fingerprint::fnv1a(&bytes[28..]);
     bytes[8..12].copy_from_slice(&3u32.to_le_bytes());
     bytes[20..28].copy_from_slice(&fnv.to_le_bytes());
     std::fs::write(&file, &bytes).unwrap();

@@ -179,12 +179,7 @@ impl<'w> Workspace<'w> {
 /// A deterministic seed per teacher: the spec's seed mixed with the teacher's name (FNV-1a), so
 /// that teachers left at the default seed still draw different targets.
 pub fn teacher_seed(spec: &TeacherSpec) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in spec.name.bytes() {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h ^ spec.seed
+    common::fingerprint::fnv1a(spec.name.as_bytes()) ^ spec.seed
 }
 
 /// Parses a spec's domains, naming the teacher on error.
