@@ -130,6 +130,9 @@ pub fn run_agent(
 pub struct AgentCheckpoints {
     /// OUT/checkpoint.bin every `every` iterations and when stopped; 0: never.
     pub every: usize,
+    /// And no sooner than this share of the iterations done after the last one
+    /// ([`runner::CheckpointConfig::share`]).
+    pub share: f64,
     /// Goes on from DIR/checkpoint.bin, refused unless this agent's run (setup, algorithm, seed,
     /// iterations, teachers...) wrote it. Its procedure records are published again from the
     /// first (the broker skips the sequence numbers it holds).
@@ -291,6 +294,7 @@ pub fn run_agent_checkpointed(
     let checkpoint_config = (checkpoints.every > 0).then(|| CheckpointConfig {
         dir: spec.out.clone(),
         every: checkpoints.every,
+        share: checkpoints.share,
         args: vec![("learner".into(), spec.name.clone())],
     });
     let done = Run::new(&ctx, &run_spec)

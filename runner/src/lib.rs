@@ -32,4 +32,4 @@ pub use error::RunError;
 pub use experiment::{Experiment, ExperimentError};
 pub use outputs::RunOutput;
 pub use record::{RecordConfig, Recorder};
-pub use run::{CheckpointConfig, CheckpointStats, Finished, Run};
+pub use run::{CheckpointConfig, CheckpointStats, Finished, Run, DEFAULT_CHECKPOINT_SHARE};

@@ -22,16 +22,52 @@ use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// The default [`CheckpointConfig::share`]: a crash loses at most a tenth of a long run, whose
+/// checkpoints then cost a bounded share of it.
+pub const DEFAULT_CHECKPOINT_SHARE: f64 = 0.1;
+
 /// Where and how often a run writes its checkpoint ([`crate::checkpoint`]).
 #[derive(Debug, Clone, Default)]
 pub struct CheckpointConfig {
     /// The folder of `checkpoint.bin` (a run's output folder).
     pub dir: PathBuf,
-    /// A checkpoint after every `every` iterations (0: only when the hook stops the run), and
-    /// one when the hook stops the run (SIGINT, SIGTERM). Never after the last iteration.
+    /// A checkpoint once `every` iterations have passed since the last (0: only when the hook
+    /// stops the run), and one when the hook stops the run (SIGINT, SIGTERM). Never after the
+    /// last iteration.
     pub every: usize,
+    /// And once `share` of the iterations done have passed since the last (0 to 1; 0: every
+    /// `every` iterations exactly). A checkpoint holds the whole memory, so that one every
+    /// `every` iterations would cost a long run more an iteration the longer it runs: spaced
+    /// by a share of the iterations done, their cost an iteration stays bounded.
+    pub share: f64,
     /// Stored with the checkpoint for the caller (`sgim run` keeps its flags there).
     pub args: Vec<(String, String)>,
+}
+
+impl CheckpointConfig {
+    /// Whether a checkpoint is due after iteration `it`, the last one written (or resumed
+    /// from) after iteration `last` (0 for none).
+    pub fn due(&self, it: usize, last: usize) -> bool {
+        if self.every == 0 {
+            return false;
+        }
+        if self.share <= 0.0 {
+            return it.is_multiple_of(self.every);
+        }
+        let since = it - last;
+        since >= self.every && since as f64 >= self.share * it as f64
+    }
+
+    /// `share` checked: a number from 0 to 1.
+    pub fn check_share(share: f64) -> Result<f64, String> {
+        if (0.0..=1.0).contains(&share) {
+            Ok(share)
+        } else {
+            Err(format!(
+                "the checkpoints' share of the iterations done must be from 0 to 1, not {share}"
+            ))
+        }
+    }
 }
 
 /// What checkpointing cost a run.
@@ -233,6 +269,7 @@ impl<'a> Run<'a> {
             s["checkpoints"] = json!({
                 "file": if complete { Value::Null } else { json!(file) },
                 "every": cfg.every,
+                "share": cfg.share,
                 "written": stats.written,
                 "last_bytes": stats.last_bytes,
                 "last_write_seconds": stats.last_write_seconds,
@@ -307,6 +344,7 @@ impl<'a> Run<'a> {
             .map(|s| s.name.as_str().into())
             .collect();
         let mut done = first;
+        let mut last_checkpoint = first;
         for it in first + 1..=n {
             if let Some(report) = learner.step()? {
                 rows.choices.push((
@@ -345,7 +383,7 @@ impl<'a> Run<'a> {
             // A stopped run's checkpoint is written before its extra evaluation, so that the
             // resumed run's rows and evaluation generator are an uninterrupted run's.
             if let (Some(cfg), Some(identity)) = (self.checkpoints, &identity) {
-                if it < n && ((cfg.every > 0 && it % cfg.every == 0) || !go_on) {
+                if it < n && (cfg.due(it, last_checkpoint) || !go_on) {
                     let t = Instant::now();
                     let path = checkpoint::path_in(&cfg.dir);
                     let bytes = checkpoint::write(&path, identity, &cfg.args, &learner, &rows, it)?;
@@ -354,6 +392,7 @@ impl<'a> Run<'a> {
                     stats.last_bytes = bytes;
                     stats.last_write_seconds = secs;
                     stats.write_seconds += secs;
+                    last_checkpoint = it;
                 }
             }
             if !go_on {
@@ -464,4 +503,45 @@ fn evaluate(
     }
     rows.evaluations.push((it, coverage));
     rows.executions.push((it, execution));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CheckpointConfig;
+
+    /// The iterations before `n` after which a checkpoint is due.
+    fn due(every: usize, share: f64, n: usize) -> Vec<usize> {
+        let cfg = CheckpointConfig {
+            every,
+            share,
+            ..CheckpointConfig::default()
+        };
+        let mut last = 0;
+        let mut at = Vec::new();
+        for it in 1..n {
+            if cfg.due(it, last) {
+                at.push(it);
+                last = it;
+            }
+        }
+        at
+    }
+
+    #[test]
+    fn checkpoints_are_due_every_c_then_by_a_share_of_the_iterations_done() {
+        assert_eq!(due(50, 0.0, 300), [50, 100, 150, 200, 250]);
+        assert_eq!(due(50, 0.25, 600), [50, 100, 150, 200, 267, 356, 475]);
+        assert!(due(0, 0.25, 600).is_empty());
+        // The default past ten times C: a tenth of the iterations done apart.
+        let at = due(5000, super::DEFAULT_CHECKPOINT_SHARE, 250_000);
+        assert_eq!(
+            at[..11],
+            [5000, 10000, 15000, 20000, 25000, 30000, 35000, 40000, 45000, 50000, 55556]
+        );
+        assert_eq!(at.len(), 25);
+        assert_eq!(CheckpointConfig::check_share(0.1), Ok(0.1));
+        for bad in [-0.1, 1.5, f64::NAN, f64::INFINITY] {
+            assert!(CheckpointConfig::check_share(bad).is_err(), "{bad}");
+        }
+    }
 }

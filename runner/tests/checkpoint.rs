@@ -87,6 +87,7 @@ fn config(dir: &Path, every: usize) -> CheckpointConfig {
     CheckpointConfig {
         dir: dir.to_path_buf(),
         every,
+        share: 0.0,
         args: vec![("note".into(), "kept".into())],
     }
 }
@@ -173,6 +174,36 @@ fn sgim_tl_with_a_transfer_resumes_bit_for_bit() {
 #[test]
 fn the_teachers_baseline_resumes_bit_for_bit() {
     resumes_identically("Teachers", 200, 150, 7);
+}
+
+/// Spaced by a share of the iterations done, a run writes its checkpoints where
+/// [`CheckpointConfig::due`] says, and one of them resumed ends as the uninterrupted run.
+#[test]
+fn checkpoints_spaced_by_a_share_of_the_iterations_done() {
+    let s = spec("SGIM-PB", 500, 8);
+    let whole = Run::new(context(), &s).execute().unwrap().output;
+    let dir = Scratch::new("share");
+    let cfg = CheckpointConfig {
+        share: 0.25,
+        ..config(&dir.0, 50)
+    };
+    // After 50, 100, 150, 200, 267, 356 and 475 iterations: 475 - 356 >= 0.25 * 475.
+    let (part, stats) = Run::new(context(), &s)
+        .hook(&mut |_, it| it < 480)
+        .checkpoints(Some(&cfg))
+        .execute()
+        .map(|f| (f.output, f.checkpoints))
+        .unwrap();
+    assert_eq!(part.iterations, 480);
+    assert_eq!(stats.written, 8, "7 due, and one when stopped");
+    let c = checkpoint::read(&checkpoint::path_in(&dir.0)).unwrap();
+    assert_eq!(c.done, 480);
+    let resumed = Run::new(context(), &s)
+        .resume(Some(c))
+        .execute()
+        .unwrap()
+        .output;
+    same(&whole, &resumed, "resumed at 480");
 }
 
 /// A checkpoint of SGIM-PB, seed 1, 400 iterations, stopped at 200.

@@ -71,6 +71,10 @@ pub struct Args {
     /// Writes OUT/checkpoint.bin every C iterations and when stopped by SIGINT/SIGTERM; 0: never.
     #[arg(long, default_value_t = 5000)]
     checkpoint_every: usize,
+    /// And no sooner than this share of the iterations done after the last checkpoint (0 to 1;
+    /// 0: every C iterations exactly), as `sgim run`'s.
+    #[arg(long, default_value_t = runner::DEFAULT_CHECKPOINT_SHARE, value_parser = super::run::checkpoint_share)]
+    checkpoint_share: f64,
     /// Goes on from DIR/checkpoint.bin: give the interrupted agent's flags again (checked
     /// against the checkpoint).
     #[arg(long, value_name = "DIR")]
@@ -125,6 +129,7 @@ pub fn run(a: Args) -> Result<()> {
         .transpose()?;
     let checkpoints = fleet::agent::AgentCheckpoints {
         every: a.checkpoint_every,
+        share: a.checkpoint_share,
         resume: a.resume,
     };
     let mut summary = fleet::agent::run_agent_checkpointed(

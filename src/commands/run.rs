@@ -44,12 +44,17 @@ pub struct Args {
     #[arg(long)]
     trace_every: Option<usize>,
     /// Writes OUT/checkpoint.bin every C iterations and when stopped by SIGINT/SIGTERM; 0: never
-    /// [default: 5000; at 25,000 SGIM-PB iterations a checkpoint is 50 MB and 0.25 s].
+    /// [default: 5000; at 25,000 SGIM-PB iterations a checkpoint is 24 MB and 0.03 s].
     #[arg(long)]
     checkpoint_every: Option<usize>,
+    /// And no sooner than this share of the iterations done after the last checkpoint, so that
+    /// a long run's checkpoints (each holds the whole memory) cost it a bounded share; 0: every
+    /// C iterations exactly [default: 0.1].
+    #[arg(long, value_parser = checkpoint_share)]
+    checkpoint_share: Option<f64>,
     /// Goes on from DIR/checkpoint.bin (after a kill, a signal or a crash). The run's flags are
     /// the checkpoint's; any given again must match (--no-record, --trace-every,
-    /// --checkpoint-every, --export-procedures and --out may change).
+    /// --checkpoint-every, --checkpoint-share, --export-procedures and --out may change).
     #[arg(long, value_name = "DIR")]
     resume: Option<PathBuf>,
     #[command(flatten)]
@@ -70,6 +75,13 @@ struct Flags {
     no_record: bool,
     trace_every: usize,
     checkpoint_every: usize,
+    checkpoint_share: f64,
+}
+
+/// `--checkpoint-share`, checked where it is parsed.
+pub(super) fn checkpoint_share(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    CheckpointConfig::check_share(v)
 }
 
 /// A path as stored in a checkpoint: absolute, so that a run resumed from another folder finds
@@ -149,6 +161,8 @@ fn flags(a: Args, c: Option<&Checkpoint>) -> Result<Flags> {
         trace_every: either(c, "trace-every", a.trace_every)
             .unwrap_or(runner::record::DEFAULT_TRACE_EVERY),
         checkpoint_every: either(c, "checkpoint-every", a.checkpoint_every).unwrap_or(5000),
+        checkpoint_share: either(c, "checkpoint-share", a.checkpoint_share)
+            .unwrap_or(runner::DEFAULT_CHECKPOINT_SHARE),
     })
 }
 
@@ -164,6 +178,7 @@ fn stored(f: &Flags) -> Vec<(String, String)> {
         ("no-record", f.no_record.to_string()),
         ("trace-every", f.trace_every.to_string()),
         ("checkpoint-every", f.checkpoint_every.to_string()),
+        ("checkpoint-share", f.checkpoint_share.to_string()),
     ];
     if let Some(t) = &f.transfer {
         v.push(("transfer", absolute(t).to_string_lossy().into_owned()));
@@ -248,6 +263,7 @@ pub fn run(a: Args) -> Result<()> {
     let checkpoints = (f.checkpoint_every > 0).then(|| CheckpointConfig {
         dir: f.out.clone(),
         every: f.checkpoint_every,
+        share: f.checkpoint_share,
         args: stored(&f),
     });
     let n = f.iterations;
