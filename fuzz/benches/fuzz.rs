@@ -21,6 +21,7 @@ use fleet::fleet_file::FleetFile;
 use fuzz::{Figures, Target};
 use rand::{Rng, SeedableRng};
 use runner::experiment::Experiment;
+use runner::{RunContext, RunSpec};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -253,6 +254,45 @@ fn write_mcap(path: &Path, layout: &McapLayout, lines: &[u8]) -> Result<(), Stri
     Ok(())
 }
 
+/// A checkpoint's header: magic, version, payload length, checksum.
+const CHECKPOINT_HEADER: usize = 28;
+
+/// A small checkpoint (SGIM-PB on setup `setup`, 60 iterations, stopped at 30) and the run that
+/// resumes it.
+fn checkpoint_run(setup: &Path, scratch: &Path) -> (Vec<u8>, std::rc::Rc<(RunContext, RunSpec)>) {
+    let setup = Setup::load(setup).unwrap();
+    let teachers = teachers::build_teachers(&setup).unwrap();
+    let testbench = std::sync::Arc::new(agents::Testbench::build(&setup, &teachers).unwrap());
+    let ctx = RunContext {
+        driver: None,
+        setup,
+        teachers,
+        testbench,
+    };
+    let spec = RunSpec {
+        algorithm: agents::AlgorithmConfig::shipped("SGIM-PB").unwrap(),
+        run: 0,
+        iterations: 60,
+        seed: 1,
+        evaluate_every: 20,
+        evaluate_at: Vec::new(),
+        execution_sample: 5,
+    };
+    let dir = scratch.join("checkpoint");
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = runner::CheckpointConfig {
+        dir: dir.clone(),
+        ..Default::default()
+    };
+    runner::Run::new(&ctx, &spec)
+        .hook(&mut |_, it| it < 30)
+        .checkpoints(Some(&cfg))
+        .execute()
+        .unwrap();
+    let bytes = std::fs::read(runner::checkpoint::path_in(&dir)).unwrap();
+    (bytes, std::rc::Rc::new((ctx, spec)))
+}
+
 fn targets(scratch: &Path) -> Vec<Target> {
     let cfg = scratch.join("configs");
     copy_dir(&root().join("configs"), &cfg);
@@ -387,6 +427,47 @@ fn targets(scratch: &Path) -> Vec<Target> {
         oversize: None,
     });
 
+    // Checkpoints: whole files mutated (most refused by their checksum; the seeds a fresh
+    // checkpoint and version 3's fixture), and valid files of mutated payloads (the header made
+    // again for each), decoded and, when accepted, resumed for one iteration, so that the
+    // learner's own checks of what it restores are fuzzed too.
+    let (ckpt, resume) = checkpoint_run(&cfg.join("setups/simulation.toml"), scratch);
+    let v3 = std::fs::read(root().join("runner/tests/fixtures/checkpoint-v3.bin")).unwrap();
+    t.push(Target {
+        name: "checkpoint file",
+        seeds: vec![ckpt.clone(), v3],
+        limit: None,
+        text: false,
+        run: Box::new(|b| {
+            runner::checkpoint::decode(Path::new("fuzz.bin"), b)
+                .map(|_| ())
+                .map_err(err)
+        }),
+        oversize: None,
+    });
+    t.push(Target {
+        name: "checkpoint payload",
+        seeds: vec![ckpt[CHECKPOINT_HEADER..].to_vec()],
+        limit: None,
+        text: false,
+        run: Box::new(move |payload| {
+            let mut file = b"SGIMCKPT".to_vec();
+            file.extend_from_slice(&runner::checkpoint::FORMAT_VERSION.to_le_bytes());
+            file.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+            file.extend_from_slice(&u64::from(crc32fast::hash(payload)).to_le_bytes());
+            file.extend_from_slice(payload);
+            let c = runner::checkpoint::decode(Path::new("fuzz.bin"), &file).map_err(err)?;
+            let (ctx, spec) = &*resume;
+            runner::Run::new(ctx, spec)
+                .resume(Some(c))
+                .hook(&mut |_, _| false)
+                .execute()
+                .map(|_| ())
+                .map_err(err)
+        }),
+        oversize: None,
+    });
+
     // The broker's datasets, likewise.
     let store_dir = scratch.join("store");
     let mut store = broker::store::Store::open(&store_dir).unwrap();
@@ -452,10 +533,12 @@ fn main() {
     let scratch = std::env::temp_dir().join(format!("sgim-fuzz-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&scratch);
     std::fs::create_dir_all(&scratch).unwrap();
+    // Made before panics are silenced, so that a failure to make a seed says what it was.
+    let targets = targets(&scratch);
     // Panics are caught and counted; their messages would flood the output.
     fuzz::quiet_panics();
     let mut all: Vec<Figures> = Vec::new();
-    for (i, mut t) in targets(&scratch).into_iter().enumerate() {
+    for (i, mut t) in targets.into_iter().enumerate() {
         if !only.is_empty() && !only.iter().any(|o| t.name.contains(o.as_str())) {
             continue;
         }

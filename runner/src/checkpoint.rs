@@ -411,28 +411,39 @@ pub(crate) fn write(
         path: path.to_path_buf(),
         source,
     };
-    let mut f = std::fs::File::create(&tmp).map_err(err)?;
-    // The header's place, filled once the payload's length and checksum are known.
-    f.write_all(&[0; HEADER]).map_err(err)?;
-    // Buffered before the checksum, so that it sums large blocks, not bincode's small writes.
-    let mut out = std::io::BufWriter::with_capacity(WRITE_BUFFER, Summing::new(f));
-    let len = bincode::serde::encode_into_std_write(&payload, &mut out, bincode_config()).map_err(
-        |e| match e {
-            bincode::error::EncodeError::Io { inner, .. } => err(inner),
-            e => CheckpointError::Encode(e.to_string()),
-        },
-    )?;
-    let Summing { inner: mut f, crc } = out.into_inner().map_err(|e| err(e.into_error()))?;
-    let mut header = Vec::with_capacity(HEADER);
-    header.extend_from_slice(&MAGIC);
-    header.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-    header.extend_from_slice(&(len as u64).to_le_bytes());
-    header.extend_from_slice(&u64::from(crc.finalize()).to_le_bytes());
-    f.seek(std::io::SeekFrom::Start(0)).map_err(err)?;
-    f.write_all(&header).map_err(err)?;
-    f.sync_all().map_err(err)?;
-    drop(f);
-    std::fs::rename(&tmp, path).map_err(err)?;
+    // Written to the temporary file and renamed over the checkpoint; if any of it fails, the
+    // temporary file is removed (the previous checkpoint is untouched either way).
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp).map_err(err)?;
+        // The header's place, filled once the payload's length and checksum are known.
+        f.write_all(&[0; HEADER]).map_err(err)?;
+        // Buffered before the checksum, so that it sums large blocks, not bincode's small writes.
+        let mut out = std::io::BufWriter::with_capacity(WRITE_BUFFER, Summing::new(f));
+        let len = bincode::serde::encode_into_std_write(&payload, &mut out, bincode_config())
+            .map_err(|e| match e {
+                bincode::error::EncodeError::Io { inner, .. } => err(inner),
+                e => CheckpointError::Encode(e.to_string()),
+            })?;
+        let Summing { inner: mut f, crc } = out.into_inner().map_err(|e| err(e.into_error()))?;
+        let mut header = Vec::with_capacity(HEADER);
+        header.extend_from_slice(&MAGIC);
+        header.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        header.extend_from_slice(&(len as u64).to_le_bytes());
+        header.extend_from_slice(&u64::from(crc.finalize()).to_le_bytes());
+        f.seek(std::io::SeekFrom::Start(0)).map_err(err)?;
+        f.write_all(&header).map_err(err)?;
+        f.sync_all().map_err(err)?;
+        drop(f);
+        std::fs::rename(&tmp, path).map_err(err)?;
+        Ok(len)
+    })();
+    let len = match written {
+        Ok(len) => len,
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e);
+        }
+    };
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
@@ -441,6 +452,28 @@ pub(crate) fn write(
         .and_then(|d| d.sync_all())
         .map_err(err)?;
     Ok((HEADER + len) as u64)
+}
+
+/// The payload decoded with a limit on what its values may claim. bincode allocates a string's
+/// bytes as its length says before reading them: a corrupt length (one the checksum did not
+/// catch, or a crafted file) would abort the process on a failed allocation. Every decoded
+/// value claims at most 8 bytes of memory a byte of input (a one-byte varint of a u64), so a
+/// claim past 8 times the payload's length is refused before anything is allocated for it. The
+/// limit is a constant of bincode's configuration, hence a few of them, the least that fits.
+fn decode_payload(body: &[u8]) -> Result<(Payload, usize), bincode::error::DecodeError> {
+    let need = body.len().saturating_mul(8);
+    macro_rules! the_least_of {
+        ($($limit:expr),*) => {
+            $(
+                if need <= $limit {
+                    let config = bincode::config::standard().with_limit::<{ $limit }>();
+                    return bincode::serde::decode_from_slice(body, config);
+                }
+            )*
+        };
+    }
+    the_least_of!(1 << 24, 1 << 28, 1 << 32, 1 << 36, 1 << 40);
+    bincode::serde::decode_from_slice(body, bincode_config())
 }
 
 /// Reads and checks a checkpoint file.
@@ -499,8 +532,7 @@ pub fn decode(path: &Path, bytes: &[u8]) -> Result<Checkpoint, CheckpointError> 
     if checksum(version, body) != sum {
         return Err(corrupt("its checksum does not match its contents".into()));
     }
-    let (p, used): (Payload, usize) = bincode::serde::decode_from_slice(body, bincode_config())
-        .map_err(|e| corrupt(format!("cannot decode it: {e}")))?;
+    let (p, used) = decode_payload(body).map_err(|e| corrupt(format!("cannot decode it: {e}")))?;
     if used != body.len() {
         return Err(corrupt(format!(
             "{} bytes left undecoded",
@@ -573,6 +605,21 @@ mod tests {
         assert!(with_sum(4, fnv).contains("checksum"));
         assert!(with_sum(3, crc).contains("checksum"));
         assert!(with_sum(2, fnv).contains("format version 2; this sgim reads versions 3 to 4"));
+        // A payload whose first string (the setup's name) claims 2^60 bytes: refused, not an
+        // abort on allocating them.
+        let mut payload = vec![0xfd];
+        payload.extend_from_slice(&(1u64 << 60).to_le_bytes());
+        payload.extend_from_slice(b"simulation");
+        let mut h = MAGIC.to_vec();
+        h.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        h.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        h.extend_from_slice(&checksum(FORMAT_VERSION, &payload).to_le_bytes());
+        h.extend_from_slice(&payload);
+        assert!(
+            e(&h).contains("cannot decode it: LimitExceeded"),
+            "{}",
+            e(&h)
+        );
         let mut h = MAGIC.to_vec();
         h.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
         h.extend_from_slice(&3u64.to_le_bytes());

@@ -255,6 +255,46 @@ fn a_version_3_checkpoint_resumes() {
     same(&whole, &resumed, "resumed from version 3");
 }
 
+/// A checkpoint written by format version 3's code still reads: the fixture is SGIM-PB, seed 1,
+/// 400 iterations, stopped at 200 (`a_checkpoint`'s run), written at 5f0e57a. Its run is not
+/// resumed here, since any change to a setup file makes it another run's.
+#[test]
+fn a_checkpoint_written_by_version_3_reads() {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/checkpoint-v3.bin");
+    let bytes = std::fs::read(&file).unwrap();
+    assert_eq!(bytes[8..12], 3u32.to_le_bytes(), "a version 3 file");
+    let c = checkpoint::read(&file).unwrap();
+    assert_eq!(
+        (c.done, c.identity.seed, c.identity.iterations),
+        (200, 1, 400)
+    );
+    assert_eq!(c.identity.algorithm, "SGIM-PB");
+    assert_eq!(c.arg("note"), Some("kept"));
+    assert_eq!(c.bytes, bytes.len() as u64);
+}
+
+/// A checkpoint that cannot be written stops the run with an error that says so, and the one
+/// before is kept as it was.
+#[test]
+fn a_checkpoint_that_cannot_be_written_keeps_the_one_before() {
+    let dir = Scratch::new("unwritable");
+    let file = a_checkpoint(&dir.0);
+    let before = std::fs::read(&file).unwrap();
+    // The temporary file's place taken by a folder.
+    std::fs::create_dir(dir.0.join("checkpoint.bin.tmp")).unwrap();
+    let s = spec("SGIM-PB", 400, 1);
+    let e = match Run::new(context(), &s)
+        .hook(&mut |_, it| it < 100)
+        .checkpoints(Some(&config(&dir.0, 0)))
+        .execute()
+    {
+        Ok(_) => panic!("a checkpoint was written over a folder"),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains("cannot write the checkpoint"), "{e}");
+    assert_eq!(std::fs::read(&file).unwrap(), before);
+}
+
 #[test]
 fn a_checkpoint_of_another_run_is_refused() {
     let dir = Scratch::new("other");
