@@ -260,15 +260,7 @@ const CHECKPOINT_HEADER: usize = 28;
 /// A small checkpoint (SGIM-PB on setup `setup`, 60 iterations, stopped at 30) and the run that
 /// resumes it.
 fn checkpoint_run(setup: &Path, scratch: &Path) -> (Vec<u8>, std::rc::Rc<(RunContext, RunSpec)>) {
-    let setup = Setup::load(setup).unwrap();
-    let teachers = teachers::build_teachers(&setup).unwrap();
-    let testbench = std::sync::Arc::new(agents::Testbench::build(&setup, &teachers).unwrap());
-    let ctx = RunContext {
-        driver: None,
-        setup,
-        teachers,
-        testbench,
-    };
+    let ctx = RunContext::of(Setup::load(setup).unwrap()).unwrap();
     let spec = RunSpec {
         algorithm: agents::AlgorithmConfig::shipped("SGIM-PB").unwrap(),
         run: 0,

@@ -3,7 +3,7 @@
 //! checkpoint fingerprints or keeps, apart from the loop that runs ([`crate::run`]).
 
 use agents::evaluation::MeanErrors;
-use agents::{AlgorithmConfig, Testbench};
+use agents::{AlgorithmConfig, Testbench, TestbenchError};
 use common::teacher::Teacher;
 use common::{DriverFactory, Setup, Space};
 use std::sync::Arc;
@@ -16,6 +16,30 @@ pub struct RunContext {
     pub setup: Setup,
     pub teachers: Vec<Arc<dyn Teacher>>,
     pub testbench: Arc<Testbench>,
+}
+
+/// Why a setup's [`RunContext`] could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum ContextError {
+    #[error(transparent)]
+    Teachers(#[from] teachers::BuildError),
+    #[error(transparent)]
+    Testbench(#[from] TestbenchError),
+}
+
+impl RunContext {
+    /// A setup's context: its teachers built, the testbench made with them, and the setup's own
+    /// driver.
+    pub fn of(setup: Setup) -> Result<RunContext, ContextError> {
+        let teachers = teachers::build_teachers(&setup)?;
+        let testbench = Arc::new(Testbench::build(&setup, &teachers)?);
+        Ok(RunContext {
+            driver: None,
+            setup,
+            teachers,
+            testbench,
+        })
+    }
 }
 
 /// One run's settings.

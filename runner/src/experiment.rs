@@ -17,7 +17,7 @@ use crate::outputs::RunOutput;
 use crate::record::RecordConfig;
 use crate::run::Run;
 use agents::evaluation::MeanErrors;
-use agents::{AlgorithmConfig, ProcedureRecord, Testbench, TestbenchError};
+use agents::{AlgorithmConfig, ProcedureRecord};
 use common::fingerprint::fnv1a;
 use common::{config, ConfigError, Setup, Space};
 use serde::{Deserialize, Serialize};
@@ -25,7 +25,7 @@ use serde_json::json;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Mutex;
 use thiserror::Error;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -82,9 +82,7 @@ pub enum ExperimentError {
     #[error(transparent)]
     Config(#[from] ConfigError),
     #[error(transparent)]
-    Teachers(#[from] teachers::BuildError),
-    #[error(transparent)]
-    Testbench(#[from] TestbenchError),
+    Context(#[from] crate::context::ContextError),
     #[error(transparent)]
     Transfer(#[from] crate::transfer::TransferError),
     #[error("{algorithm} run {run}: {source}")]
@@ -412,14 +410,7 @@ impl Experiment {
             source,
         };
         std::fs::create_dir_all(out).map_err(write_err)?;
-        let teachers = teachers::build_teachers(&self.setup)?;
-        let testbench = Arc::new(Testbench::build(&self.setup, &teachers)?);
-        let ctx = RunContext {
-            driver: None,
-            setup: self.setup.clone(),
-            teachers,
-            testbench,
-        };
+        let ctx = RunContext::of(self.setup.clone())?;
         let c = &self.config;
         let mut jobs: Vec<RunSpec> = Vec::new();
         for (i, a) in self.algorithms.iter().enumerate() {
@@ -450,13 +441,7 @@ impl Experiment {
                 self.setup.world(),
             )?),
             Some(Source::Run { setup, spec }) => {
-                let src_teachers = teachers::build_teachers(setup)?;
-                let src_ctx = RunContext {
-                    driver: None,
-                    testbench: Arc::new(Testbench::build(setup, &src_teachers)?),
-                    setup: (**setup).clone(),
-                    teachers: src_teachers,
-                };
+                let src_ctx = RunContext::of((**setup).clone())?;
                 let job = jobs.len();
                 progress.start(
                     job,

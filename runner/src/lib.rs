@@ -27,7 +27,7 @@ pub mod run;
 pub mod transfer;
 
 pub use checkpoint::{Checkpoint, CheckpointError};
-pub use context::{RunContext, RunSpec};
+pub use context::{ContextError, RunContext, RunSpec};
 pub use error::RunError;
 pub use experiment::{Experiment, ExperimentError};
 pub use outputs::RunOutput;

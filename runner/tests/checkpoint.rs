@@ -4,26 +4,17 @@
 
 use agents::AlgorithmConfig;
 use agents::ProcedureRecord;
-use agents::Testbench;
 use common::Setup;
 use runner::checkpoint::{self, CheckpointError};
 use runner::{outputs, CheckpointConfig, Run, RunContext, RunOutput, RunSpec};
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, OnceLock};
+use std::sync::OnceLock;
 
 fn context() -> &'static RunContext {
     static CTX: OnceLock<RunContext> = OnceLock::new();
     CTX.get_or_init(|| {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/setups/simulation.toml");
-        let setup = Setup::load(&path).unwrap();
-        let teachers = teachers::build_teachers(&setup).unwrap();
-        let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
-        RunContext {
-            driver: None,
-            setup,
-            teachers,
-            testbench,
-        }
+        RunContext::of(Setup::load(&path).unwrap()).unwrap()
     })
 }
 

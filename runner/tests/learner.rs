@@ -4,12 +4,11 @@
 use agents::AlgorithmConfig;
 use agents::Learner;
 use agents::Memory;
-use agents::Testbench;
 use common::{Action, Outcome, Outcomes, Setup, Space};
 use runner::{outputs, Run, RunContext, RunSpec};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Mutex, OnceLock};
 
 fn setup_path(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../configs/setups/{name}.toml"))
@@ -21,14 +20,7 @@ fn context(name: &str) -> &'static RunContext {
     let mut map = CONTEXTS.get_or_init(Default::default).lock().unwrap();
     map.entry(name.to_string()).or_insert_with(|| {
         let setup = Setup::load(&setup_path(name)).unwrap();
-        let teachers = teachers::build_teachers(&setup).unwrap();
-        let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
-        Box::leak(Box::new(RunContext {
-            driver: None,
-            setup,
-            teachers,
-            testbench,
-        }))
+        Box::leak(Box::new(RunContext::of(setup).unwrap()))
     })
 }
 

@@ -3,29 +3,19 @@
 //! one file byte for byte, and recording changes nothing of the run.
 
 use agents::AlgorithmConfig;
-use agents::Testbench;
 use common::{Action, Setup};
 use runner::record::{self, RecordConfig, Recorder};
 use runner::{outputs, Run, RunContext, RunSpec};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
 fn setup_path(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../configs/setups/{name}.toml"))
 }
 
 fn context(name: &str) -> RunContext {
-    let setup = Setup::load(&setup_path(name)).unwrap();
-    let teachers = teachers::build_teachers(&setup).unwrap();
-    let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
-    RunContext {
-        driver: None,
-        setup,
-        teachers,
-        testbench,
-    }
+    RunContext::of(Setup::load(&setup_path(name)).unwrap()).unwrap()
 }
 
 fn scratch(name: &str) -> PathBuf {

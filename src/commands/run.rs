@@ -1,4 +1,3 @@
-use agents::Testbench;
 use anyhow::{bail, Context, Result};
 use common::Setup;
 use runner::checkpoint::{self, Checkpoint};
@@ -7,7 +6,6 @@ use runner::{outputs, CheckpointConfig, Run, RunContext, RunSpec};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use std::sync::atomic::Ordering;
-use std::sync::Arc;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -231,14 +229,7 @@ pub fn run(a: Args) -> Result<()> {
     let live = live_args.start(!f.no_record)?;
     // SIGINT and SIGTERM stop the run after its current iteration, checkpointed.
     let stop = super::net::stop_flag()?;
-    let teachers = teachers::build_teachers(&setup).context("building the setup's teachers")?;
-    let testbench = Arc::new(Testbench::build(&setup, &teachers)?);
-    let ctx = RunContext {
-        driver: None,
-        setup,
-        teachers,
-        testbench,
-    };
+    let ctx = RunContext::of(setup).context("building the setup's teachers and testbench")?;
     let spec = RunSpec {
         algorithm,
         run: 0,
