@@ -138,6 +138,24 @@ fn bad_runs_are_refused_before_learning() {
         ],
         &["planar.mcap"],
     );
+    for share in ["1", "-0.5", "NaN"] {
+        let flag = format!("--checkpoint-share={share}");
+        refused(
+            &[
+                "run",
+                "--setup",
+                "configs/setups/simulation.toml",
+                "--algorithm",
+                "SGIM-PB",
+                "--iterations",
+                "10",
+                "--out",
+                &out,
+                &flag,
+            ],
+            &["--checkpoint-share", "at least 0 and below 1"],
+        );
+    }
     let junk = s.path("junk.mcap");
     std::fs::write(&junk, b"\x89MCAP0\r\n not really").unwrap();
     refused(

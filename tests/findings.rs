@@ -6,11 +6,10 @@
 //! (RandomAction never reaches omega3 and omega4, SGIM-PB below IM-PB and RandomAction and below
 //! SGIM-ACTS on omega3 and omega4, omega1's goals searched through (omega0, omega0)) for each.
 
-use agents::{AlgorithmConfig, Testbench};
+use agents::AlgorithmConfig;
 use common::{Setup, Space};
 use runner::{Run, RunContext, RunOutput, RunSpec};
 use std::path::Path;
-use std::sync::Arc;
 
 fn error(out: &RunOutput, space: Option<Space>) -> f64 {
     let e = &out.evaluations.last().unwrap().1;
@@ -25,14 +24,7 @@ fn sgim_pb_ends_lowest_and_random_actions_never_reach_the_complex_spaces() {
     let setup =
         Setup::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/setups/simulation.toml"))
             .unwrap();
-    let teachers = teachers::build_teachers(&setup).unwrap();
-    let testbench = Arc::new(Testbench::build(&setup, &teachers).unwrap());
-    let ctx = RunContext {
-        driver: None,
-        setup,
-        teachers,
-        testbench,
-    };
+    let ctx = RunContext::of(setup).unwrap();
     let mut below_acts = 0;
     for seed in [1, 2, 3] {
         let go = |name: &str| {

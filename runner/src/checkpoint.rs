@@ -457,9 +457,11 @@ pub(crate) fn write(
 /// The payload decoded with a limit on what its values may claim. bincode allocates a string's
 /// bytes as its length says before reading them: a corrupt length (one the checksum did not
 /// catch, or a crafted file) would abort the process on a failed allocation. Every decoded
-/// value claims at most 8 bytes of memory a byte of input (a one-byte varint of a u64), so a
-/// claim past 8 times the payload's length is refused before anything is allocated for it. The
-/// limit is a constant of bincode's configuration, hence a few of them, the least that fits.
+/// value of the payload claims at most 8 bytes of memory a byte of input (a one-byte varint of
+/// a u64; a u128 would claim 16, and the payload has none), so a legitimate payload never
+/// claims more than 8 times its length. The limit is a constant of bincode's configuration,
+/// hence powers of two, the least at or above that: a corrupt length is refused before
+/// anything is allocated for it once it claims more than 16 times the payload's length.
 fn decode_payload(body: &[u8]) -> Result<(Payload, usize), bincode::error::DecodeError> {
     let need = body.len().saturating_mul(8);
     macro_rules! the_least_of {
@@ -472,7 +474,33 @@ fn decode_payload(body: &[u8]) -> Result<(Payload, usize), bincode::error::Decod
             )*
         };
     }
-    the_least_of!(1 << 24, 1 << 28, 1 << 32, 1 << 36, 1 << 40);
+    the_least_of!(
+        1 << 20,
+        1 << 21,
+        1 << 22,
+        1 << 23,
+        1 << 24,
+        1 << 25,
+        1 << 26,
+        1 << 27,
+        1 << 28,
+        1 << 29,
+        1 << 30,
+        1 << 31
+    );
+    #[cfg(target_pointer_width = "64")]
+    the_least_of!(
+        1 << 32,
+        1 << 33,
+        1 << 34,
+        1 << 35,
+        1 << 36,
+        1 << 37,
+        1 << 38,
+        1 << 39,
+        1 << 40
+    );
+    // A payload of over 128 GiB, read whole into memory before this: no limit.
     bincode::serde::decode_from_slice(body, bincode_config())
 }
 
@@ -532,7 +560,12 @@ pub fn decode(path: &Path, bytes: &[u8]) -> Result<Checkpoint, CheckpointError> 
     if checksum(version, body) != sum {
         return Err(corrupt("its checksum does not match its contents".into()));
     }
-    let (p, used) = decode_payload(body).map_err(|e| corrupt(format!("cannot decode it: {e}")))?;
+    let (p, used) = decode_payload(body).map_err(|e| match e {
+        bincode::error::DecodeError::LimitExceeded => corrupt(
+            "cannot decode it: a length in it claims more memory than its size allows".into(),
+        ),
+        e => corrupt(format!("cannot decode it: {e}")),
+    })?;
     if used != body.len() {
         return Err(corrupt(format!(
             "{} bytes left undecoded",
@@ -616,7 +649,7 @@ mod tests {
         h.extend_from_slice(&checksum(FORMAT_VERSION, &payload).to_le_bytes());
         h.extend_from_slice(&payload);
         assert!(
-            e(&h).contains("cannot decode it: LimitExceeded"),
+            e(&h).contains("a length in it claims more memory than its size allows"),
             "{}",
             e(&h)
         );

@@ -31,14 +31,15 @@ pub const DEFAULT_CHECKPOINT_SHARE: f64 = 0.1;
 pub struct CheckpointConfig {
     /// The folder of `checkpoint.bin` (a run's output folder).
     pub dir: PathBuf,
-    /// A checkpoint once `every` iterations have passed since the last (0: only when the hook
-    /// stops the run), and one when the hook stops the run (SIGINT, SIGTERM). Never after the
-    /// last iteration.
+    /// With `share` 0, a checkpoint after every multiple of `every` iterations; otherwise once
+    /// `every` iterations, and `share` of the iterations done, have passed since the last one
+    /// ([`CheckpointConfig::due`]). `every` 0: only when the hook stops the run. And one when
+    /// the hook stops the run (SIGINT, SIGTERM). Never after the last iteration.
     pub every: usize,
-    /// And once `share` of the iterations done have passed since the last (0 to 1; 0: every
-    /// `every` iterations exactly). A checkpoint holds the whole memory, so that one every
-    /// `every` iterations would cost a long run more an iteration the longer it runs: spaced
-    /// by a share of the iterations done, their cost an iteration stays bounded.
+    /// At least 0 and below 1. A checkpoint holds the whole memory, so that one every `every`
+    /// iterations would cost a long run more an iteration the longer it runs: spaced by a share
+    /// of the iterations done (past `every / share` iterations), their cost an iteration stays
+    /// bounded, and a crash loses at most that share of the run.
     pub share: f64,
     /// Stored with the checkpoint for the caller (`sgim run` keeps its flags there).
     pub args: Vec<(String, String)>,
@@ -51,20 +52,23 @@ impl CheckpointConfig {
         if self.every == 0 {
             return false;
         }
-        if self.share <= 0.0 {
+        // NaN as 0: every `every` iterations.
+        if self.share.is_nan() || self.share <= 0.0 {
             return it.is_multiple_of(self.every);
         }
-        let since = it - last;
+        let since = it.saturating_sub(last);
         since >= self.every && since as f64 >= self.share * it as f64
     }
 
-    /// `share` checked: a number from 0 to 1.
+    /// `share` checked: at least 0 and below 1 (at 1, no checkpoint would be due after the
+    /// first).
     pub fn check_share(share: f64) -> Result<f64, String> {
-        if (0.0..=1.0).contains(&share) {
+        if (0.0..1.0).contains(&share) {
             Ok(share)
         } else {
             Err(format!(
-                "the checkpoints' share of the iterations done must be from 0 to 1, not {share}"
+                "the checkpoints' share of the iterations done must be at least 0 and below 1, \
+                 not {share}"
             ))
         }
     }
@@ -532,6 +536,8 @@ mod tests {
         assert_eq!(due(50, 0.0, 300), [50, 100, 150, 200, 250]);
         assert_eq!(due(50, 0.25, 600), [50, 100, 150, 200, 267, 356, 475]);
         assert!(due(0, 0.25, 600).is_empty());
+        // A share that is not a number is taken as 0.
+        assert_eq!(due(50, f64::NAN, 300), [50, 100, 150, 200, 250]);
         // The default past ten times C: a tenth of the iterations done apart.
         let at = due(5000, super::DEFAULT_CHECKPOINT_SHARE, 250_000);
         assert_eq!(
@@ -540,7 +546,7 @@ mod tests {
         );
         assert_eq!(at.len(), 25);
         assert_eq!(CheckpointConfig::check_share(0.1), Ok(0.1));
-        for bad in [-0.1, 1.5, f64::NAN, f64::INFINITY] {
+        for bad in [-0.1, 1.0, 1.5, f64::NAN, f64::INFINITY] {
             assert!(CheckpointConfig::check_share(bad).is_err(), "{bad}");
         }
     }

@@ -286,6 +286,31 @@ fn a_checkpoint_that_cannot_be_written_keeps_the_one_before() {
     assert_eq!(std::fs::read(&file).unwrap(), before);
 }
 
+/// A checkpoint written whole but not renamed into place (its place a folder that holds a file)
+/// leaves no temporary file behind.
+#[test]
+fn a_failed_write_leaves_no_temporary_file() {
+    let dir = Scratch::new("unrenamed");
+    let blocker = checkpoint::path_in(&dir.0);
+    std::fs::create_dir(&blocker).unwrap();
+    std::fs::write(blocker.join("kept"), b"x").unwrap();
+    let s = spec("SGIM-PB", 400, 1);
+    let e = match Run::new(context(), &s)
+        .hook(&mut |_, it| it < 100)
+        .checkpoints(Some(&config(&dir.0, 0)))
+        .execute()
+    {
+        Ok(_) => panic!("a checkpoint was renamed over a folder"),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains("cannot write the checkpoint"), "{e}");
+    assert!(
+        !dir.0.join("checkpoint.bin.tmp").exists(),
+        "the temporary file is left"
+    );
+    assert!(blocker.join("kept").exists());
+}
+
 #[test]
 fn a_checkpoint_of_another_run_is_refused() {
     let dir = Scratch::new("other");
