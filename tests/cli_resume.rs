@@ -114,13 +114,20 @@ fn a_killed_run_resumed_ends_as_an_uninterrupted_one() {
         &["cannot read the checkpoint", "a run that completes removes"],
     );
 
-    // The same flags given again are fine.
+    // The same flags given again are fine, and the checkpoints' spacing may change.
     let mut again = args(&stopped);
-    again.extend(["--resume".to_string(), stopped.clone()]);
+    again.extend(["--resume", &stopped, "--checkpoint-share", "0.5"].map(String::from));
     ok(&sgim(&strs(&again)));
     support::same_results(
         Path::new(&whole),
         Path::new(&stopped),
         "stopped and resumed, against the uninterrupted run",
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{stopped}/summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        summary["checkpoints"]["share"], 0.5,
+        "the share given at resume"
     );
 }
