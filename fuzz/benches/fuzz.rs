@@ -254,9 +254,6 @@ fn write_mcap(path: &Path, layout: &McapLayout, lines: &[u8]) -> Result<(), Stri
     Ok(())
 }
 
-/// A checkpoint's header: magic, version, payload length, checksum.
-const CHECKPOINT_HEADER: usize = 28;
-
 /// A small checkpoint (SGIM-PB on setup `setup`, 60 iterations, stopped at 30) and the run that
 /// resumes it.
 fn checkpoint_run(setup: &Path, scratch: &Path) -> (Vec<u8>, std::rc::Rc<(RunContext, RunSpec)>) {
@@ -439,15 +436,11 @@ fn targets(scratch: &Path) -> Vec<Target> {
     });
     t.push(Target {
         name: "checkpoint payload",
-        seeds: vec![ckpt[CHECKPOINT_HEADER..].to_vec()],
+        seeds: vec![ckpt[runner::checkpoint::HEADER..].to_vec()],
         limit: None,
         text: false,
         run: Box::new(move |payload| {
-            let mut file = b"SGIMCKPT".to_vec();
-            file.extend_from_slice(&runner::checkpoint::FORMAT_VERSION.to_le_bytes());
-            file.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-            file.extend_from_slice(&u64::from(crc32fast::hash(payload)).to_le_bytes());
-            file.extend_from_slice(payload);
+            let file = runner::checkpoint::framed(payload);
             let c = runner::checkpoint::decode(Path::new("fuzz.bin"), &file).map_err(err)?;
             let (ctx, spec) = &*resume;
             runner::Run::new(ctx, spec)

@@ -44,7 +44,8 @@ pub const OLDEST_READ: u32 = 3;
 /// The checkpoint's name in a run's folder.
 pub const FILE_NAME: &str = "checkpoint.bin";
 const MAGIC: [u8; 8] = *b"SGIMCKPT";
-const HEADER: usize = 8 + 4 + 8 + 8;
+/// The header's bytes: magic, format version, the payload's length, its checksum.
+pub const HEADER: usize = 8 + 4 + 8 + 8;
 
 #[derive(Debug, Error)]
 pub enum CheckpointError {
@@ -372,6 +373,28 @@ impl<W: Write> Write for Summing<W> {
     }
 }
 
+/// A file's header: the magic, `version`, and the payload's length and checksum.
+fn header(version: u32, len: u64, sum: u64) -> Vec<u8> {
+    let mut h = Vec::with_capacity(HEADER);
+    h.extend_from_slice(&MAGIC);
+    h.extend_from_slice(&version.to_le_bytes());
+    h.extend_from_slice(&len.to_le_bytes());
+    h.extend_from_slice(&sum.to_le_bytes());
+    h
+}
+
+/// `payload` as a checkpoint file of this version: its header, then it. For tools that make
+/// files of payloads of their own (the fuzz job's mutated payloads).
+pub fn framed(payload: &[u8]) -> Vec<u8> {
+    let mut file = header(
+        FORMAT_VERSION,
+        payload.len() as u64,
+        checksum(FORMAT_VERSION, payload),
+    );
+    file.extend_from_slice(payload);
+    file
+}
+
 /// The payload's checksum as a file of `version` stores it.
 fn checksum(version: u32, payload: &[u8]) -> u64 {
     if version == 3 {
@@ -425,11 +448,7 @@ pub(crate) fn write(
                 e => CheckpointError::Encode(e.to_string()),
             })?;
         let Summing { inner: mut f, crc } = out.into_inner().map_err(|e| err(e.into_error()))?;
-        let mut header = Vec::with_capacity(HEADER);
-        header.extend_from_slice(&MAGIC);
-        header.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-        header.extend_from_slice(&(len as u64).to_le_bytes());
-        header.extend_from_slice(&u64::from(crc.finalize()).to_le_bytes());
+        let header = header(FORMAT_VERSION, len as u64, u64::from(crc.finalize()));
         f.seek(std::io::SeekFrom::Start(0)).map_err(err)?;
         f.write_all(&header).map_err(err)?;
         f.sync_all().map_err(err)?;
@@ -616,18 +635,12 @@ mod tests {
         h.extend_from_slice(&7u32.to_le_bytes());
         h.extend_from_slice(&[0; 16]);
         assert!(e(&h).contains("format version 7"));
-        let mut h = MAGIC.to_vec();
-        h.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-        h.extend_from_slice(&100u64.to_le_bytes());
-        h.extend_from_slice(&0u64.to_le_bytes());
+        let mut h = header(FORMAT_VERSION, 100, 0);
         h.extend_from_slice(&[1, 2, 3]);
         assert!(e(&h).contains("truncated checkpoint (31 bytes, 128 expected)"));
         // Each version with its own checksum, the other's refused.
         let with_sum = |version: u32, sum: u64| {
-            let mut h = MAGIC.to_vec();
-            h.extend_from_slice(&version.to_le_bytes());
-            h.extend_from_slice(&3u64.to_le_bytes());
-            h.extend_from_slice(&sum.to_le_bytes());
+            let mut h = header(version, 3, sum);
             h.extend_from_slice(&[1, 2, 3]);
             e(&h)
         };
@@ -643,20 +656,13 @@ mod tests {
         let mut payload = vec![0xfd];
         payload.extend_from_slice(&(1u64 << 60).to_le_bytes());
         payload.extend_from_slice(b"simulation");
-        let mut h = MAGIC.to_vec();
-        h.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-        h.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-        h.extend_from_slice(&checksum(FORMAT_VERSION, &payload).to_le_bytes());
-        h.extend_from_slice(&payload);
+        let h = framed(&payload);
         assert!(
             e(&h).contains("a length in it claims more memory than its size allows"),
             "{}",
             e(&h)
         );
-        let mut h = MAGIC.to_vec();
-        h.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-        h.extend_from_slice(&3u64.to_le_bytes());
-        h.extend_from_slice(&crc.to_le_bytes());
+        let mut h = header(FORMAT_VERSION, 3, crc);
         h.extend_from_slice(&[1, 2, 4]);
         assert!(e(&h).contains("checksum"));
     }

@@ -264,6 +264,21 @@ fn a_checkpoint_written_by_version_3_reads() {
     assert_eq!(c.bytes, bytes.len() as u64);
 }
 
+/// A run stopped at iteration 100 whose checkpoint into `dir` cannot be written: it fails, with
+/// an error that says so.
+fn failed_write(dir: &Path) {
+    let s = spec("SGIM-PB", 400, 1);
+    let e = match Run::new(context(), &s)
+        .hook(&mut |_, it| it < 100)
+        .checkpoints(Some(&config(dir, 0)))
+        .execute()
+    {
+        Ok(_) => panic!("a checkpoint was written where it cannot be"),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains("cannot write the checkpoint"), "{e}");
+}
+
 /// A checkpoint that cannot be written stops the run with an error that says so, and the one
 /// before is kept as it was.
 #[test]
@@ -273,16 +288,7 @@ fn a_checkpoint_that_cannot_be_written_keeps_the_one_before() {
     let before = std::fs::read(&file).unwrap();
     // The temporary file's place taken by a folder.
     std::fs::create_dir(dir.0.join("checkpoint.bin.tmp")).unwrap();
-    let s = spec("SGIM-PB", 400, 1);
-    let e = match Run::new(context(), &s)
-        .hook(&mut |_, it| it < 100)
-        .checkpoints(Some(&config(&dir.0, 0)))
-        .execute()
-    {
-        Ok(_) => panic!("a checkpoint was written over a folder"),
-        Err(e) => e.to_string(),
-    };
-    assert!(e.contains("cannot write the checkpoint"), "{e}");
+    failed_write(&dir.0);
     assert_eq!(std::fs::read(&file).unwrap(), before);
 }
 
@@ -294,16 +300,7 @@ fn a_failed_write_leaves_no_temporary_file() {
     let blocker = checkpoint::path_in(&dir.0);
     std::fs::create_dir(&blocker).unwrap();
     std::fs::write(blocker.join("kept"), b"x").unwrap();
-    let s = spec("SGIM-PB", 400, 1);
-    let e = match Run::new(context(), &s)
-        .hook(&mut |_, it| it < 100)
-        .checkpoints(Some(&config(&dir.0, 0)))
-        .execute()
-    {
-        Ok(_) => panic!("a checkpoint was renamed over a folder"),
-        Err(e) => e.to_string(),
-    };
-    assert!(e.contains("cannot write the checkpoint"), "{e}");
+    failed_write(&dir.0);
     assert!(
         !dir.0.join("checkpoint.bin.tmp").exists(),
         "the temporary file is left"
