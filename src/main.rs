@@ -59,6 +59,11 @@ fn main() -> ExitCode {
     // Before any thread starts (zenoh reads it once).
     fleet::session::use_fleet_runtime();
     let cli = Cli::parse();
+    // Before the learners' memory is touched (runner/src/pages.rs: why).
+    if let Err(e) = runner::pages::defer_huge_pages() {
+        eprintln!("error: {e}");
+        return ExitCode::FAILURE;
+    }
     let result = match cli.command {
         Command::Fk(a) => commands::fk::run(a),
         Command::World(a) => commands::world::run(a),

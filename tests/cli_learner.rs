@@ -290,3 +290,35 @@ fn teachers_write_their_repertoires() {
         serde_json::json!(["omega0", "omega0"])
     );
 }
+
+/// The threshold of 2 MB pages (runner/src/pages.rs) is read before anything else: a value that
+/// is not a number of MB stops the command, naming the variable, before any learning.
+#[test]
+fn a_bad_huge_pages_threshold_is_refused() {
+    let s = Scratch::new("pages");
+    let out = s.path("out");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_sgim"))
+        .args([
+            "run",
+            "--setup",
+            "configs/setups/planar-arm.toml",
+            "--algorithm",
+            "GoalBabbling",
+            "--iterations",
+            "10",
+            "--out",
+            &out,
+        ])
+        .env("SGIM_HUGE_PAGES_MB", "lots")
+        .env_remove("MIMALLOC_ALLOW_THP")
+        .current_dir(root())
+        .output()
+        .expect("sgim runs");
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success() && !err.contains("panicked"), "{err}");
+    assert!(
+        err.contains("SGIM_HUGE_PAGES_MB") && err.contains("lots"),
+        "{err}"
+    );
+    assert!(!Path::new(&out).exists(), "nothing was learnt nor written");
+}

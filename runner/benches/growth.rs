@@ -226,6 +226,8 @@ fn paired(name: &str, setup: &str, algorithm: &str, (small, large): (usize, usiz
 }
 
 fn main() {
+    // As the `sgim` command does: 2 MB pages once the memory is large (runner/src/pages.rs).
+    runner::pages::defer_huge_pages().expect("SGIM_HUGE_PAGES_MB");
     let args: Vec<String> = std::env::args().collect();
     let value = |flag: &str| args.windows(2).find(|w| w[0] == flag).map(|w| w[1].clone());
     let bench = args.iter().any(|a| a == "--bench");

@@ -15,6 +15,7 @@
 //!   replay).
 //! - [`transfer`]: SGIM-TL's procedure datasets as MCAP files.
 //! - [`algorithm_file`]: an algorithm by name or from its file.
+//! - [`pages`]: 2 MB pages for a process's memory only once it is large.
 
 pub mod algorithm_file;
 pub mod checkpoint;
@@ -22,6 +23,7 @@ pub mod context;
 pub mod error;
 pub mod experiment;
 pub mod outputs;
+pub mod pages;
 pub mod record;
 pub mod run;
 pub mod transfer;

@@ -1,0 +1,177 @@
+//! 2 MB pages for a process's memory once it is large, 4 KB pages before.
+//!
+//! Where the kernel's transparent huge pages are on (`always`, or `madvise` for memory that asks,
+//! as mimalloc's arenas do), a first touch anywhere in 2 MB of fresh memory makes the kernel
+//! zero and map all of it. A small run touches many such blocks and uses little of each: with
+//! 2 MB pages a 10,000-iteration goal-babbling learner held about 1,900 bytes of resident memory
+//! per record against 620 with 4 KB pages, and its iterations there cost 10 % more (the zeroing);
+//! a 25,000-iteration SGIM-PB run peaked at 105 MB against 78 MB, at the same speed. A large
+//! learner gains from them: its trees and records are spread over hundreds of megabytes, which
+//! 4 KB pages cover with far more TLB misses, and SGIM-PB's iteration at 250,000 over its
+//! iteration at 25,000 came out 3 % higher without them (docs/performance.md).
+//!
+//! So [`defer_huge_pages`] starts the process without them (`prctl(PR_SET_THP_DISABLE)`, which
+//! the kernel checks at each fault) and a watcher thread allows them again once the resident
+//! memory passes a threshold, [`DEFAULT_THRESHOLD_MB`] or `SGIM_HUGE_PAGES_MB`. Memory mapped
+//! before then keeps its 4 KB pages; memory after gets 2 MB ones where it asked. Nothing the
+//! learner computes depends on it. `MIMALLOC_ALLOW_THP` set, for mimalloc's own choice, leaves
+//! the process as it is. Linux only: elsewhere nothing is done.
+
+use std::time::Duration;
+
+/// The resident memory past which 2 MB pages are allowed: above a 25,000-iteration SGIM-PB
+/// run's peak in 4 KB pages (78 MB), below what a learner reaches in its first 50,000 or so.
+pub const DEFAULT_THRESHOLD_MB: u64 = 128;
+/// The environment variable that sets the threshold in MB (0: 2 MB pages from the start).
+pub const THRESHOLD_VAR: &str = "SGIM_HUGE_PAGES_MB";
+/// mimalloc's own switch: set, the process's pages are left to it.
+pub const MIMALLOC_VAR: &str = "MIMALLOC_ALLOW_THP";
+/// How often the watcher reads the resident memory.
+const POLL: Duration = Duration::from_millis(50);
+
+/// What [`defer_huge_pages`] does.
+#[derive(Debug, Clone, PartialEq)]
+pub enum HugePages {
+    /// Off until the resident memory passes this many bytes.
+    Deferred { threshold_bytes: u64 },
+    /// Left as the kernel and the allocator set them (the threshold is 0, `MIMALLOC_ALLOW_THP`
+    /// is set, or the system is not Linux).
+    Untouched,
+}
+
+/// A threshold that is not a number of MB.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "{THRESHOLD_VAR}={value:?}: a resident memory in MB is expected (0: 2 MB pages from the start)"
+)]
+pub struct ThresholdError {
+    pub value: String,
+}
+
+/// What to do, given the two variables' values (read by the caller, so that this is tested
+/// without touching the process's environment).
+pub fn plan(
+    mimalloc: Option<&str>,
+    threshold_mb: Option<&str>,
+) -> Result<HugePages, ThresholdError> {
+    let mb = match threshold_mb {
+        None => DEFAULT_THRESHOLD_MB,
+        Some(v) => v.trim().parse::<u64>().map_err(|_| ThresholdError {
+            value: v.to_string(),
+        })?,
+    };
+    if mimalloc.is_some() || mb == 0 || !cfg!(target_os = "linux") {
+        return Ok(HugePages::Untouched);
+    }
+    Ok(HugePages::Deferred {
+        threshold_bytes: mb.saturating_mul(1 << 20),
+    })
+}
+
+/// Carries out [`plan`] for this process from its environment: at the start of `main`, before
+/// the learner's memory is touched. A kernel that refuses the call (none does since Linux 3.15)
+/// leaves the pages as they were.
+pub fn defer_huge_pages() -> Result<HugePages, ThresholdError> {
+    let var = |name| std::env::var(name).ok();
+    let plan = plan(var(MIMALLOC_VAR).as_deref(), var(THRESHOLD_VAR).as_deref())?;
+    if let HugePages::Deferred { threshold_bytes } = plan {
+        if !sys::set_disabled(true) {
+            return Ok(HugePages::Untouched);
+        }
+        let spawned = std::thread::Builder::new()
+            .name("sgim-pages".into())
+            .spawn(move || watch(threshold_bytes));
+        if spawned.is_err() {
+            // No watcher, no 2 MB pages later: the process is put back as it was.
+            sys::set_disabled(false);
+            return Ok(HugePages::Untouched);
+        }
+    }
+    Ok(plan)
+}
+
+/// The watcher: waits until the resident memory reaches `threshold_bytes` (or cannot be read),
+/// then allows 2 MB pages again.
+fn watch(threshold_bytes: u64) {
+    while sys::resident_bytes().is_some_and(|r| r < threshold_bytes) {
+        std::thread::sleep(POLL);
+    }
+    sys::set_disabled(false);
+}
+
+/// Whether 2 MB pages are off for this process now (Linux; `None` elsewhere or on error).
+pub fn disabled() -> Option<bool> {
+    sys::disabled()
+}
+
+#[cfg(target_os = "linux")]
+mod sys {
+    /// Sets or clears the process's PR_SET_THP_DISABLE flag; whether the kernel took it.
+    pub fn set_disabled(off: bool) -> bool {
+        // SAFETY: prctl with this option reads no pointer; it sets one flag of the process.
+        unsafe { libc::prctl(libc::PR_SET_THP_DISABLE, libc::c_ulong::from(off), 0, 0, 0) == 0 }
+    }
+
+    pub fn disabled() -> Option<bool> {
+        // SAFETY: as above; the call only reads the flag.
+        let r = unsafe { libc::prctl(libc::PR_GET_THP_DISABLE, 0, 0, 0, 0) };
+        (r >= 0).then_some(r == 1)
+    }
+
+    /// The resident memory from /proc/self/statm (its second field, in pages).
+    pub fn resident_bytes() -> Option<u64> {
+        let statm = std::fs::read_to_string("/proc/self/statm").ok()?;
+        let pages: u64 = statm.split_whitespace().nth(1)?.parse().ok()?;
+        // SAFETY: sysconf reads a constant of the system.
+        let page = unsafe { libc::sysconf(libc::_SC_PAGESIZE) };
+        Some(pages * u64::try_from(page).ok()?)
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+mod sys {
+    pub fn set_disabled(_: bool) -> bool {
+        false
+    }
+    pub fn disabled() -> Option<bool> {
+        None
+    }
+    pub fn resident_bytes() -> Option<u64> {
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_threshold_is_read_in_mb() {
+        let deferred = |mb: u64| HugePages::Deferred {
+            threshold_bytes: mb << 20,
+        };
+        if cfg!(target_os = "linux") {
+            assert_eq!(plan(None, None).unwrap(), deferred(DEFAULT_THRESHOLD_MB));
+            assert_eq!(plan(None, Some(" 64 ")).unwrap(), deferred(64));
+        }
+        assert_eq!(plan(None, Some("0")).unwrap(), HugePages::Untouched);
+        assert_eq!(plan(Some("1"), None).unwrap(), HugePages::Untouched);
+        assert_eq!(plan(Some("0"), Some("64")).unwrap(), HugePages::Untouched);
+        for bad in ["", "-1", "1.5", "128MB"] {
+            let e = plan(None, Some(bad)).unwrap_err().to_string();
+            assert!(e.contains(THRESHOLD_VAR) && e.contains(bad), "{e}");
+        }
+    }
+
+    /// The flag goes off, and comes back once the resident memory passes the threshold (1 MB,
+    /// which any test process is past).
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn huge_pages_come_back_past_the_threshold() {
+        assert!(sys::set_disabled(true));
+        assert_eq!(disabled(), Some(true));
+        assert!(sys::resident_bytes().unwrap() > 1 << 20);
+        watch(1 << 20);
+        assert_eq!(disabled(), Some(false));
+    }
+}
