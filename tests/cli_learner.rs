@@ -5,7 +5,7 @@ mod support;
 
 use serde_json::Value;
 use std::path::Path;
-use support::{ok, refused, root, sgim, Scratch};
+use support::{ok, refused, root, sgim, sgim_with_env, Scratch};
 
 fn read(p: &str) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{p}: {e}"))
@@ -297,23 +297,19 @@ fn teachers_write_their_repertoires() {
 fn a_bad_huge_pages_threshold_is_refused() {
     let s = Scratch::new("pages");
     let out = s.path("out");
-    let run = std::process::Command::new(env!("CARGO_BIN_EXE_sgim"))
-        .args([
-            "run",
-            "--setup",
-            "configs/setups/planar-arm.toml",
-            "--algorithm",
-            "GoalBabbling",
-            "--iterations",
-            "10",
-            "--out",
-            &out,
-        ])
-        .env("SGIM_HUGE_PAGES_MB", "lots")
-        .env_remove("MIMALLOC_ALLOW_THP")
-        .current_dir(root())
-        .output()
-        .expect("sgim runs");
+    let args = ["run", "--setup", "configs/setups/planar-arm.toml"];
+    let more = [
+        "--algorithm",
+        "GoalBabbling",
+        "--iterations",
+        "10",
+        "--out",
+        &out,
+    ];
+    let run = sgim_with_env(
+        &[&args[..], &more].concat(),
+        &[("SGIM_HUGE_PAGES_MB", "lots")],
+    );
     let err = String::from_utf8_lossy(&run.stderr);
     assert!(!run.status.success() && !err.contains("panicked"), "{err}");
     assert!(

@@ -50,8 +50,14 @@ pub fn root() -> PathBuf {
 
 /// Runs `sgim` from the repository's root.
 pub fn sgim(args: &[&str]) -> Output {
+    sgim_with_env(args, &[])
+}
+
+/// [`sgim`] with these environment variables set.
+pub fn sgim_with_env(args: &[&str], env: &[(&str, &str)]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_sgim"))
         .args(args)
+        .envs(env.iter().copied())
         .current_dir(root())
         .output()
         .expect("sgim runs")
