@@ -4,11 +4,11 @@
 //! as mimalloc's arenas do), a first touch anywhere in 2 MB of fresh memory makes the kernel
 //! zero and map all of it. A small run touches many such blocks and uses little of each: with
 //! 2 MB pages a 10,000-iteration goal-babbling learner held about 1,900 bytes of resident memory
-//! per record against 620 with 4 KB pages, and its iterations there cost 10 % more (the zeroing);
-//! a 25,000-iteration SGIM-PB run peaked at 105 MB against 78 MB, at the same speed. A large
-//! learner gains from them: its trees and records are spread over hundreds of megabytes, which
-//! 4 KB pages cover with far more TLB misses, and SGIM-PB's iteration at 250,000 over its
-//! iteration at 25,000 came out 3 % higher without them (docs/performance.md).
+//! per record against 600 with 4 KB pages, and its iterations there cost about 10 % more (the
+//! zeroing). A large learner gains from them: its trees and records are spread over tens or
+//! hundreds of megabytes, which 4 KB pages cover with far more TLB misses; SGIM-PB's iteration
+//! at 250,000 over its iteration at 25,000 came out 3 % higher without them, and goal babbling's
+//! iterations at 100,000 and 250,000 cost 8 to 10 % more (docs/performance.md).
 //!
 //! So [`defer_huge_pages`] starts the process without them (`prctl(PR_SET_THP_DISABLE)`, which
 //! the kernel checks at each fault) and a watcher thread allows them again once the resident
@@ -19,9 +19,11 @@
 
 use std::time::Duration;
 
-/// The resident memory past which 2 MB pages are allowed: above a 25,000-iteration SGIM-PB
-/// run's peak in 4 KB pages (78 MB), below what a learner reaches in its first 50,000 or so.
-pub const DEFAULT_THRESHOLD_MB: u64 = 128;
+/// The resident memory past which 2 MB pages are allowed: a few times what the CPU's TLB covers
+/// in 4 KB pages (about 6 MB here), where their misses start to cost. A 10,000-iteration
+/// goal-babbling learner (6 MB) stays below; at 128 MB its iterations at 100,000 and 250,000
+/// cost 8 to 10 % more than with 2 MB pages throughout, at 32 MB what they did.
+pub const DEFAULT_THRESHOLD_MB: u64 = 32;
 /// The environment variable that sets the threshold in MB (0: 2 MB pages from the start).
 pub const THRESHOLD_VAR: &str = "SGIM_HUGE_PAGES_MB";
 /// mimalloc's own switch: set, the process's pages are left to it.
