@@ -291,8 +291,8 @@ fn teachers_write_their_repertoires() {
     );
 }
 
-/// The threshold of 2 MB pages (runner/src/pages.rs) is read before anything else: a value that
-/// is not a number of MB stops the command, naming the variable, before any learning.
+/// The threshold of 2 MB pages (runner/src/pages.rs) is read before any learning: a value that
+/// is not a number of MB stops the command, naming the variable.
 #[test]
 fn a_bad_huge_pages_threshold_is_refused() {
     let s = Scratch::new("pages");
@@ -317,4 +317,51 @@ fn a_bad_huge_pages_threshold_is_refused() {
         "{err}"
     );
     assert!(!Path::new(&out).exists(), "nothing was learnt nor written");
+}
+
+/// A learning `sgim` runs without 2 MB pages while its memory is under the threshold: the
+/// kernel's view of the process (`THP_enabled` in /proc/PID/status, where the kernel shows it;
+/// the test is skipped where the kernel does not show it).
+#[cfg(target_os = "linux")]
+#[test]
+fn a_small_learner_runs_without_huge_pages() {
+    use std::time::{Duration, Instant};
+    let s = Scratch::new("pages-live");
+    let out = s.path("out");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_sgim"))
+        .args(["run", "--setup", "configs/setups/planar-arm.toml"])
+        .args(["--algorithm", "GoalBabbling", "--iterations", "100000000"])
+        .args(["--no-record", "--checkpoint-every", "0", "--out", &out])
+        .env("SGIM_HUGE_PAGES_MB", "100000")
+        .env_remove("MIMALLOC_ALLOW_THP")
+        .current_dir(root())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("sgim starts");
+    let status = format!("/proc/{}/status", child.id());
+    // The flag is set before anything is learnt; the status may show the kernel's default for
+    // a moment after exec.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut seen = None;
+    while Instant::now() < deadline {
+        let text = std::fs::read_to_string(&status).unwrap_or_default();
+        seen = text
+            .lines()
+            .find_map(|l| l.strip_prefix("THP_enabled:").map(|v| v.trim().to_string()));
+        if seen.as_deref() == Some("0") || seen.is_none() && !text.is_empty() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().ok();
+    let output = child.wait_with_output().expect("sgim ends");
+    match seen.as_deref() {
+        None => eprintln!("skipped: this kernel does not show THP_enabled"),
+        Some("0") => {}
+        Some(v) => panic!(
+            "THP_enabled: {v}; stderr: {}",
+            String::from_utf8_lossy(&output.stderr)
+        ),
+    }
 }
