@@ -34,8 +34,11 @@ pub const DEFAULT_THRESHOLD_MB: u64 = 32;
 pub const THRESHOLD_VAR: &str = "SGIM_HUGE_PAGES_MB";
 /// mimalloc's own switch: set, the process's pages are left to it.
 pub const MIMALLOC_VAR: &str = "MIMALLOC_ALLOW_THP";
-/// How often the watcher reads the resident memory.
+/// How often the watcher reads the resident memory at first; the interval doubles after each
+/// reading up to [`POLL_MAX`], so that a small process that lives long (a broker, a teacher)
+/// wakes once a second, while a learner that grows fast is caught within a few tenths.
 const POLL: Duration = Duration::from_millis(50);
+const POLL_MAX: Duration = Duration::from_secs(1);
 
 /// What [`defer_huge_pages`] does.
 #[derive(Debug, Clone, PartialEq)]
@@ -100,11 +103,13 @@ pub fn defer_huge_pages() -> Result<HugePages, ThresholdError> {
     Ok(plan)
 }
 
-/// The watcher: reads the resident memory (`resident`) every `poll` until it reaches
-/// `threshold_bytes` or cannot be read, then allows 2 MB pages again.
-fn watch(threshold_bytes: u64, resident: impl Fn() -> Option<u64>, poll: Duration) {
+/// The watcher: reads the resident memory (`resident`), first after `poll` and then at doubling
+/// intervals up to [`POLL_MAX`], until it reaches `threshold_bytes` or cannot be read, then
+/// allows 2 MB pages again.
+fn watch(threshold_bytes: u64, resident: impl Fn() -> Option<u64>, mut poll: Duration) {
     while resident().is_some_and(|r| r < threshold_bytes) {
         std::thread::sleep(poll);
+        poll = (poll * 2).min(POLL_MAX);
     }
     sys::set_disabled(false);
 }
