@@ -102,15 +102,7 @@ fn cpu_ns(start: Instant) -> f64 {
 }
 
 fn rss_bytes() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let kb: f64 = status
-        .lines()
-        .find(|l| l.starts_with("VmRSS:"))?
-        .split_whitespace()
-        .nth(1)?
-        .parse()
-        .ok()?;
-    Some(kb * 1024.0)
+    runner::pages::resident_bytes().map(|b| b as f64)
 }
 
 /// What a learner of the bench is made from: its setup, its teachers (built once) and its

@@ -114,9 +114,10 @@ fn watch(threshold_bytes: u64, resident: impl Fn() -> Option<u64>, mut poll: Dur
     sys::set_disabled(false);
 }
 
-/// Whether 2 MB pages are off for this process now (Linux; `None` elsewhere or on error).
-pub fn disabled() -> Option<bool> {
-    sys::disabled()
+/// This process's resident memory in bytes (Linux; `None` elsewhere or unreadable): what the
+/// watcher compares with the threshold, and what the growth bench divides by its records.
+pub fn resident_bytes() -> Option<u64> {
+    sys::resident_bytes()
 }
 
 #[cfg(target_os = "linux")]
@@ -214,7 +215,7 @@ mod tests {
                 eprintln!("skipped: this kernel refuses PR_SET_THP_DISABLE");
                 return;
             }
-            assert_eq!(disabled(), Some(true));
+            assert_eq!(sys::disabled(), Some(true));
             let reads = Cell::new(0);
             let resident = || {
                 reads.set(reads.get() + 1);
@@ -222,8 +223,8 @@ mod tests {
             };
             watch(32, resident, Duration::from_millis(1));
             assert_eq!(reads.get(), expected_reads, "{readings:?}");
-            assert_eq!(disabled(), Some(false), "{readings:?}");
+            assert_eq!(sys::disabled(), Some(false), "{readings:?}");
         }
-        assert!(sys::resident_bytes().is_some_and(|r| r > 1 << 20));
+        assert!(resident_bytes().is_some_and(|r| r > 1 << 20));
     }
 }
